@@ -1,0 +1,321 @@
+"""``dataset.json`` (spec section 2): read it, check every rule once, here.
+
+Inner code trusts a :class:`Dataset`: sizes agree, positions are finite and
+distinct, paths stay inside the directory, images are linear float.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import os
+from dataclasses import dataclass, field
+from functools import cached_property
+from pathlib import Path
+
+import numpy as np
+
+from ..colour import to_linear, validate_transfer
+from ..errors import InputError
+
+__all__ = ["Dataset", "load_dataset", "fit_sphere", "DATASET_FORMAT", "DUPLICATE_TOLERANCE_M"]
+
+log = logging.getLogger("vidcomp")
+
+DATASET_FORMAT = "vidcomp.dataset/1"
+# Two lights closer than this are the same position (a rig repeats a sample or a
+# file lists one twice); 0.1 mm is far below any rig's positioning accuracy.
+DUPLICATE_TOLERANCE_M = 1e-4
+# A light this far off the light surface (relative to its radius) is reported:
+# the fixed-distance methods assume every light at the surface.
+OFF_SURFACE_WARN = 0.05
+
+
+@dataclass
+class Dataset:
+    """An illumination dataset in memory (images possibly memory-mapped).
+
+    Attributes
+    ----------
+    root : Path                      the dataset directory
+    width, height : int              pixels
+    K : (3, 3) float64               pinhole intrinsics
+    center : (3,) float64, metres    light-surface centre (the object's centre)
+    radius : float, metres           light-surface radius
+    surface_fitted : bool            True when the sphere was fitted to the lights
+    positions : (N, 3) float64       light positions, scene frame, metres
+    images : (N, H, W, C) array      linear values: float32, or float16 bits as uint16 (packed stores)
+    depth : (H, W) float32 or None   z-depth in metres, NaN where there is no geometry
+    mask : (H, W) bool or None       the object's pixels
+    background : Path or None        the background dataset's directory
+    """
+    root: Path
+    width: int
+    height: int
+    K: np.ndarray
+    center: np.ndarray
+    radius: float
+    surface_fitted: bool
+    positions: np.ndarray
+    images: np.ndarray
+    depth: np.ndarray | None = None
+    mask: np.ndarray | None = None
+    background: Path | None = None
+    image_paths: list = field(default_factory=list)
+
+    @property
+    def channels(self) -> int:
+        return int(self.images.shape[3])
+
+    @cached_property
+    def triangulation(self):
+        from ..relight.triangulation import triangulate_lights
+        return triangulate_lights(self.positions, self.center, self.radius)
+
+    @cached_property
+    def points(self):
+        """(H, W, 3) float32 surface points from the depth map (NaN without depth), or None."""
+        if self.depth is None:
+            return None
+        return backproject(self.depth, self.K)
+
+    def image(self, i) -> np.ndarray:
+        """Dataset image ``i`` as (H, W, C) float32, linear."""
+        return decode_stack(self.images[i])
+
+
+def decode_stack(a) -> np.ndarray:
+    """Images of a stack as float32 (float16 bits stored as uint16 are decoded)."""
+    a = np.asarray(a)
+    return a.view(np.float16).astype(np.float32) if a.dtype == np.uint16 else a.astype(np.float32, copy=False)
+
+
+def backproject(depth, K) -> np.ndarray:
+    """3-D points ``depth * K^-1 [u, v, 1]`` : (H, W, 3) float32, metres (spec 1)."""
+    h, w = depth.shape
+    kinv = np.linalg.inv(K)
+    u, v = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
+    rays = np.stack([u, v, np.ones_like(u)], axis=-1) @ kinv.T
+    return (rays * depth[:, :, None]).astype(np.float32)
+
+
+def fit_sphere(positions) -> tuple[np.ndarray, float]:
+    """Least-squares sphere through points: ``|p|^2 = 2 c.p + (r^2 - |c|^2)``.
+
+    Returns (center (3,), radius); raises ValueError if the points do not
+    determine a sphere (fewer than 4, coplanar).
+    """
+    p = np.asarray(positions, dtype=np.float64)
+    if len(p) < 4:
+        raise ValueError("fewer than 4 lights do not determine a sphere")
+    a = np.hstack([2 * p, np.ones((len(p), 1))])
+    b = np.sum(p * p, axis=1)
+    sol, _, rank, sv = np.linalg.lstsq(a, b, rcond=None)
+    if rank < 4 or sv[-1] < 1e-9 * sv[0]:
+        raise ValueError("the light positions are coplanar and do not determine a sphere")
+    c = sol[:3]
+    r2 = sol[3] + c @ c
+    if not r2 > 0:
+        raise ValueError("the light positions do not determine a sphere")
+    return c, float(math.sqrt(r2))
+
+
+def _doc_error(path, what):
+    return InputError(path, what)
+
+
+def _number(doc, key, where, *, positive=False):
+    v = doc.get(key)
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise InputError(where, f"'{key}' must be a finite number, got {v!r}")
+    if positive and v <= 0:
+        raise InputError(where, f"'{key}' must be positive, got {v!r}")
+    return float(v)
+
+
+def _inside(root: Path, rel, where, key) -> Path:
+    if not isinstance(rel, str) or not rel:
+        raise InputError(where, f"'{key}' must be a relative path, got {rel!r}")
+    if os.path.isabs(rel):
+        raise InputError(where, f"'{key}' is an absolute path ({rel}); paths must stay inside the dataset")
+    p = root / rel
+    real_root = root.resolve()
+    real = p.resolve()
+    if real != real_root and real_root not in real.parents:
+        raise InputError(where, f"'{key}' ({rel}) leads outside the dataset directory")
+    return p
+
+
+def load_dataset(path, *, images: bool = True, use_pack: bool = True) -> Dataset:
+    """Load and validate an illumination dataset directory (spec section 2).
+
+    Parameters
+    ----------
+    path : path-like
+        The directory holding ``dataset.json`` (or the file itself).
+    images : bool
+        Read the images (False: only the description, for quick checks).
+    use_pack : bool
+        Memory-map the packed store written by ``vidcomp pack`` when it is
+        present and up to date, instead of reading every image.
+
+    Raises
+    ------
+    InputError
+        Naming the file and what is wrong with it.
+    """
+    root = Path(path)
+    if root.name == "dataset.json" and root.is_file():
+        root = root.parent
+    jpath = root / "dataset.json"
+    if not root.is_dir():
+        raise InputError(root, "no such dataset directory")
+    try:
+        doc = json.loads(jpath.read_text())
+    except FileNotFoundError:
+        raise InputError(jpath, "no such file (a dataset directory holds dataset.json)") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(jpath, f"cannot read ({exc.__class__.__name__})") from None
+    except json.JSONDecodeError as exc:
+        raise InputError(jpath, f"not valid JSON (line {exc.lineno}: {exc.msg})") from None
+    w = str(jpath)
+    if not isinstance(doc, dict):
+        raise InputError(w, "must be a JSON object")
+    for key in ("format", "width", "height", "intrinsics", "lights"):
+        if key not in doc:
+            raise InputError(w, f"missing required key '{key}'")
+    if doc["format"] != DATASET_FORMAT:
+        raise InputError(w, f"'format' must be {DATASET_FORMAT!r}, got {doc['format']!r}")
+    width, height = doc["width"], doc["height"]
+    for key, v in (("width", width), ("height", height)):
+        if isinstance(v, bool) or not isinstance(v, int) or v <= 0:
+            raise InputError(w, f"'{key}' must be a positive integer, got {v!r}")
+    intr = doc["intrinsics"]
+    if not isinstance(intr, dict):
+        raise InputError(w, "'intrinsics' must be an object with fx, fy, cx, cy")
+    fx, fy = (_number(intr, k, f"{w}: intrinsics", positive=True) for k in ("fx", "fy"))
+    cx, cy = (_number(intr, k, f"{w}: intrinsics") for k in ("cx", "cy"))
+    K = np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
+    color = validate_transfer(doc.get("color", "linear"), f"{w}: color")
+
+    lights = doc["lights"]
+    if not isinstance(lights, list):
+        raise InputError(w, "'lights' must be a list")
+    if len(lights) < 3:
+        raise InputError(w, f"at least 3 lights are needed to triangulate, got {len(lights)}")
+    positions = np.empty((len(lights), 3))
+    image_paths = []
+    for k, e in enumerate(lights):
+        where = f"{w}: lights[{k}]"
+        if not isinstance(e, dict) or "image" not in e or "position" not in e:
+            raise InputError(where, "needs 'image' and 'position'")
+        pos = e["position"]
+        if (not isinstance(pos, list) or len(pos) != 3
+                or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in pos)):
+            raise InputError(where, f"'position' must be 3 numbers, got {pos!r}")
+        if not all(math.isfinite(x) for x in pos):
+            raise InputError(where, f"'position' is not finite: {pos!r}")
+        positions[k] = pos
+        image_paths.append(_inside(root, e["image"], where, "image"))
+    _check_duplicates(positions, w)
+
+    surface = doc.get("light_surface")
+    if surface is None:
+        try:
+            center, radius = fit_sphere(positions)
+        except ValueError as exc:
+            raise InputError(w, f"no 'light_surface' and {exc}; give light_surface") from None
+        fitted = True
+    else:
+        ws = f"{w}: light_surface"
+        if not isinstance(surface, dict) or surface.get("kind") != "sphere":
+            raise InputError(ws, f"'kind' must be 'sphere', got {surface.get('kind') if isinstance(surface, dict) else surface!r}")
+        c = surface.get("center")
+        if not isinstance(c, list) or len(c) != 3 or not all(
+                isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in c):
+            raise InputError(ws, f"'center' must be 3 finite numbers, got {c!r}")
+        center = np.array(c, dtype=np.float64)
+        radius = _number(surface, "radius", ws, positive=True)
+        fitted = False
+    off = np.abs(np.linalg.norm(positions - center, axis=1) - radius) / radius
+    if np.any(np.linalg.norm(positions - center, axis=1) < 1e-9):
+        raise InputError(w, "a light position coincides with the light-surface centre")
+    if off.max() > OFF_SURFACE_WARN:
+        log.warning("%s: %d lights lie more than %.0f%% off the light surface (worst %.1f%%)",
+                    jpath, int(np.sum(off > OFF_SURFACE_WARN)), 100 * OFF_SURFACE_WARN, 100 * off.max())
+
+    depth = mask = None
+    if doc.get("depth") is not None:
+        dpath = _inside(root, doc["depth"], w, "depth")
+        depth = _read_single(dpath, height, width, "depth")
+        depth = np.where(np.isfinite(depth) & (depth > 0), depth, np.nan).astype(np.float32)
+    if doc.get("mask") is not None:
+        mpath = _inside(root, doc["mask"], w, "mask")
+        mask = _read_single(mpath, height, width, "mask") > 0
+    background = None
+    if doc.get("background") is not None:
+        b = doc["background"]
+        if not isinstance(b, str) or not b:
+            raise InputError(w, f"'background' must be a path, got {b!r}")
+        background = (root / b) if not os.path.isabs(b) else Path(b)
+        if not (background / "dataset.json").is_file():
+            raise InputError(w, f"'background' ({b}) is not a dataset directory (no dataset.json)")
+
+    stack = np.zeros((0, height, width, 1), np.float32)
+    if images:
+        stack = _load_images(root, image_paths, height, width, color, use_pack)
+    ds = Dataset(root, width, height, K, center, float(radius), fitted, positions, stack, depth, mask,
+                 background, image_paths)
+    if images:
+        try:
+            ds.triangulation  # noqa: B018  (validates the sampling now, at the boundary)
+        except ValueError as exc:
+            raise InputError(w, str(exc)) from None
+    return ds
+
+
+def _check_duplicates(positions, where):
+    from scipy.spatial import cKDTree
+    pairs = cKDTree(positions).query_pairs(DUPLICATE_TOLERANCE_M)
+    if pairs:
+        i, j = sorted(min(pairs))
+        raise InputError(where, f"lights[{i}] and lights[{j}] have the same position "
+                                f"(within {DUPLICATE_TOLERANCE_M * 1000:g} mm)")
+
+
+def _read_single(path, height, width, what):
+    from ..io.images import read_image
+    img = read_image(path, raw=True)
+    if img.shape[:2] != (height, width):
+        raise InputError(path, f"{what} is {img.shape[1]}x{img.shape[0]}, dataset is {width}x{height}")
+    return img[:, :, 0]
+
+
+def _load_images(root, image_paths, height, width, color, use_pack):
+    from ..io.images import read_image
+    from .store import open_pack
+    if use_pack:
+        packed = open_pack(root, image_paths)
+        if packed is not None:
+            if packed.shape[1:3] != (height, width):
+                raise InputError(root, "packed store size differs from dataset.json; run 'vidcomp pack' again")
+            return packed
+    first = None
+    stack = None
+    for k, p in enumerate(image_paths):
+        img = read_image(p, raw=True)
+        if img.shape[:2] != (height, width):
+            raise InputError(p, f"image is {img.shape[1]}x{img.shape[0]}, dataset.json says {width}x{height}")
+        if img.shape[2] not in (1, 3, 4):
+            raise InputError(p, f"image has {img.shape[2]} channels; 1 or 3 expected")
+        img = img[:, :, :3] if img.shape[2] == 4 else img
+        if first is None:
+            first = img.shape[2]
+            stack = np.empty((len(image_paths), height, width, first), np.float32)
+        elif img.shape[2] != first:
+            raise InputError(p, f"image has {img.shape[2]} channels, the first image has {first}")
+        if not np.all(np.isfinite(img)):
+            raise InputError(p, "image holds NaN or infinite values")
+        stack[k] = to_linear(img, color)
+    return stack

@@ -1,0 +1,122 @@
+"""Packed image stores: one memory-mapped array per dataset for per-pixel access.
+
+``vidcomp pack DATASET`` writes ``DATASET/vidcomp.pack/``:
+
+* ``images.npy`` : (N, H, W, C), light-major, linear values as float16 (stored
+  as their uint16 bits, which the kernels decode) or float32 when a value
+  exceeds float16's range (65504: HDR captures).
+* ``manifest.json`` : source image paths, sizes and modification times, so a
+  store that no longer matches its images is not used.
+
+Light-major suits every method: superposition reads whole images at memory
+speed, and the depth method reads, for each pixel row, only the rows of the
+few images whose lights surround that row's rays, so a relight of a 4 GB
+dataset touches (and keeps resident) a few tens of MB.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import shutil
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from ..colour import to_linear
+from ..errors import InputError
+
+__all__ = ["pack_dataset", "open_pack", "PACK_DIR", "F16_MAX"]
+
+log = logging.getLogger("vidcomp")
+PACK_DIR = "vidcomp.pack"
+F16_MAX = 65504.0
+_MANIFEST_FORMAT = "vidcomp.pack/1"
+
+
+def _manifest_entries(root: Path, image_paths):
+    out = []
+    for p in image_paths:
+        st = os.stat(p)
+        out.append([os.path.relpath(p, root), st.st_size, st.st_mtime_ns])
+    return out
+
+
+def open_pack(root: Path, image_paths):
+    """Memory-map the store of ``root`` if present and up to date, else None."""
+    d = Path(root) / PACK_DIR
+    mpath = d / "manifest.json"
+    if not mpath.is_file():
+        return None
+    try:
+        manifest = json.loads(mpath.read_text())
+        fresh = (manifest.get("format") == _MANIFEST_FORMAT
+                 and manifest.get("images") == _manifest_entries(Path(root), image_paths))
+    except (OSError, ValueError):
+        fresh = False
+    if not fresh:
+        log.warning("%s: packed store is out of date, reading the images instead (run 'vidcomp pack' again)", d)
+        return None
+    try:
+        return np.load(d / "images.npy", mmap_mode="r")
+    except (OSError, ValueError) as exc:
+        raise InputError(d / "images.npy", f"cannot map packed store ({exc})") from None
+
+
+def pack_dataset(path, *, progress=None) -> Path:
+    """Write the packed store of a dataset (atomically); returns its directory.
+
+    Images are read one at a time, so packing needs memory for one image only.
+    """
+    from ..io.images import read_image
+    from .format import load_dataset
+    ds = load_dataset(path, images=False)
+    import json as _json
+    color = _json.loads((ds.root / "dataset.json").read_text()).get("color", "linear")
+    final = ds.root / PACK_DIR
+    tmp = Path(tempfile.mkdtemp(prefix=".vidcomp.pack.", dir=ds.root))
+    try:
+        for dtype in (np.uint16, np.float32):
+            store = None
+            overflow = False
+            for k, p in enumerate(ds.image_paths):
+                img = read_image(p, raw=True)
+                if img.shape[:2] != (ds.height, ds.width):
+                    raise InputError(p, f"image is {img.shape[1]}x{img.shape[0]}, dataset.json says "
+                                        f"{ds.width}x{ds.height}")
+                img = img[:, :, :3] if img.shape[2] == 4 else img
+                if not np.all(np.isfinite(img)):
+                    raise InputError(p, "image holds NaN or infinite values")
+                img = to_linear(img, color)
+                if store is None:
+                    store = np.lib.format.open_memmap(tmp / "images.npy", mode="w+", dtype=dtype,
+                                                      shape=(len(ds.image_paths), ds.height, ds.width, img.shape[2]))
+                elif img.shape[2] != store.shape[3]:
+                    raise InputError(p, f"image has {img.shape[2]} channels, the first image has {store.shape[3]}")
+                if dtype is np.uint16:
+                    if np.abs(img).max() > F16_MAX:
+                        overflow = True
+                        break
+                    store[k] = img.astype(np.float16).view(np.uint16)
+                else:
+                    store[k] = img
+                if progress:
+                    progress(k + 1, len(ds.image_paths))
+            if store is not None:
+                store.flush()
+                del store
+            if not overflow:
+                break
+            log.info("values above float16's range: packing as float32")
+        manifest = {"format": _MANIFEST_FORMAT, "dtype": "float16" if dtype is np.uint16 else "float32",
+                    "images": _manifest_entries(ds.root, ds.image_paths)}
+        (tmp / "manifest.json").write_text(json.dumps(manifest))
+        if final.exists():
+            shutil.rmtree(final)
+        os.replace(tmp, final)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return final

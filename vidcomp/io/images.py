@@ -1,0 +1,173 @@
+"""Image files through OpenImageIO, decoded to linear float once at the source.
+
+Float formats (EXR, HDR, float TIFF) hold linear values; integer formats
+(PNG, JPEG, 8/16-bit TIFF) hold sRGB-encoded values unless told otherwise.
+Writers pick the format from the extension and write atomically: a temporary
+file beside the target, renamed over it only when complete.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from ..colour import eotf_inverse_sRGB, to_linear
+from ..errors import InputError
+
+__all__ = ["read_image", "write_image", "atomic_path", "image_transfer", "WRITE_FORMATS"]
+
+_FLOAT_FORMATS = {"half", "float", "double"}
+
+# extension -> (OpenImageIO pixel format, transfer function written)
+WRITE_FORMATS = {
+    ".exr": ("half", "linear"),
+    ".png": ("uint8", "srgb"),
+    ".jpg": ("uint8", "srgb"),
+    ".jpeg": ("uint8", "srgb"),
+    ".tif": ("float", "linear"),
+    ".tiff": ("float", "linear"),
+    ".hdr": ("float", "linear"),
+}
+
+
+def _oiio():
+    import OpenImageIO as oiio  # imported lazily: it is heavy and only I/O needs it
+    return oiio
+
+
+def image_transfer(path) -> str:
+    """The transfer function a file's pixels carry by default ('linear' or 'srgb')."""
+    oiio = _oiio()
+    inp = oiio.ImageInput.open(os.fspath(path))
+    if inp is None:
+        raise InputError(path, f"cannot read image ({_first_line(oiio.geterror())})")
+    try:
+        return "linear" if str(inp.spec().format) in _FLOAT_FORMATS else "srgb"
+    finally:
+        inp.close()
+
+
+def read_image(path, *, transfer: str | None = None, raw: bool = False) -> np.ndarray:
+    """Read an image as linear float32.
+
+    Parameters
+    ----------
+    path : path-like
+        Any format OpenImageIO reads.
+    transfer : {'linear', 'srgb'}, optional
+        Transfer function of the stored values. Default: 'linear' for float
+        files, 'srgb' for integer files.
+    raw : bool
+        Return the stored values (normalised to [0, 1] for integers) undecoded.
+
+    Returns
+    -------
+    image : (H, W, C) float32, linear
+        Non-finite values (NaN, inf) are kept for the caller to judge.
+    """
+    oiio = _oiio()
+    p = os.fspath(path)
+    if not os.path.isfile(p):
+        raise InputError(path, "no such file")
+    inp = oiio.ImageInput.open(p)
+    if inp is None:
+        raise InputError(path, f"cannot read image ({_first_line(oiio.geterror())})")
+    try:
+        spec = inp.spec()
+        pixels = inp.read_image(0, 0, 0, spec.nchannels, "float")
+        if pixels is None or (hasattr(inp, "has_error") and inp.has_error):
+            raise InputError(path, f"cannot decode image ({_first_line(inp.geterror())})")
+        is_float = str(spec.format) in _FLOAT_FORMATS
+    finally:
+        inp.close()
+    img = np.asarray(pixels, dtype=np.float32)
+    if img.ndim == 2:
+        img = img[:, :, None]
+    if raw:
+        return img
+    if transfer is None:
+        transfer = "linear" if is_float else "srgb"
+    return to_linear(img, transfer)
+
+
+@contextlib.contextmanager
+def atomic_path(path):
+    """Yield a temporary path beside ``path``; rename it over ``path`` on success.
+
+    On any exception (KeyboardInterrupt included) the temporary file is removed,
+    so ``path`` is either the complete new file or untouched.
+    """
+    path = Path(path)
+    directory = path.parent if str(path.parent) else Path(".")
+    if not directory.is_dir():
+        raise InputError(path, f"output directory {directory} does not exist")
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix,
+                               dir=directory)
+    os.close(fd)
+    try:
+        yield Path(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+
+
+def write_image(path, image, *, pixel_format: str | None = None, transfer: str | None = None) -> None:
+    """Write a linear image atomically; the extension picks the file format.
+
+    Parameters
+    ----------
+    path : path-like
+        ``.exr`` (half float, linear), ``.png`` / ``.jpg`` (8-bit sRGB),
+        ``.tif`` (32-bit float, linear), ``.hdr`` (RGBE, linear).
+    image : (H, W) or (H, W, C) float, linear
+        Non-finite values are an error (never written silently).
+    pixel_format : str, optional
+        Override the OpenImageIO pixel format ('half', 'float', 'uint8', 'uint16').
+    transfer : {'linear', 'srgb'}, optional
+        Override the transfer function written.
+    """
+    oiio = _oiio()
+    path = Path(path)
+    ext = path.suffix.lower()
+    if ext not in WRITE_FORMATS:
+        raise InputError(path, f"unknown output format {ext or '(none)'}; valid: {', '.join(WRITE_FORMATS)}")
+    fmt, tf = WRITE_FORMATS[ext]
+    fmt = pixel_format or fmt
+    tf = transfer or tf
+    img = np.asarray(image, dtype=np.float32)
+    if img.ndim == 2:
+        img = img[:, :, None]
+    if not np.all(np.isfinite(img)):
+        raise ValueError(f"{path}: refusing to write non-finite pixel values")
+    if tf == "srgb":
+        img = eotf_inverse_sRGB(img)
+    if fmt in ("uint8", "uint16"):
+        img = np.clip(img, 0.0, 1.0)
+    elif fmt == "half":
+        img = np.clip(img, -65504.0, 65504.0)
+    img = np.ascontiguousarray(img)
+    h, w, c = img.shape
+    with atomic_path(path) as tmp:
+        out = oiio.ImageOutput.create(os.fspath(tmp))
+        if out is None:
+            raise InputError(path, f"cannot write image ({_first_line(oiio.geterror())})")
+        spec = oiio.ImageSpec(w, h, c, fmt)
+        if ext == ".exr":
+            spec.attribute("compression", "zip")
+        if ext in (".jpg", ".jpeg"):
+            spec.attribute("Compression", "jpeg:95")
+        ok = out.open(os.fspath(tmp), spec) and out.write_image(img)
+        out.close()
+        if not ok:
+            raise OSError(f"{path}: cannot write image ({_first_line(out.geterror())})")
+
+
+def _first_line(msg) -> str:
+    msg = str(msg or "").strip()
+    return msg.splitlines()[0] if msg else "unknown reason"

@@ -1,0 +1,240 @@
+"""Compiled inner loops (numba): superposition and the per-pixel depth method.
+
+Stacks are (N, H, W, C) arrays of float32, or of float16 bits as uint16
+(packed stores; numba has no float16, so a 65536-entry table decodes them).
+Outputs are float32, linear.  Geometry is float64: lights at 1e6 m and at
+1e-3 m from a surface point must both stay finite and accurate.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+from numba import types
+from numba.extending import overload
+
+from .triangulation import OUTSIDE, locate
+
+__all__ = ["F16_TABLE", "superpose", "depth_relight", "NO_DEPTH", "CLAMPED", "MISSED", "OUTSIDE"]
+
+NO_DEPTH = 2  # pixel without geometry: fixed-distance weights used
+CLAMPED = 4   # light closer to the surface point than the minimum distance
+MISSED = 8    # the ray from the surface point does not meet the light surface (point outside it)
+
+F16_TABLE = np.arange(65536, dtype=np.uint32).astype(np.uint16).view(np.float16).astype(np.float32)
+F16_TABLE = np.where(np.isfinite(F16_TABLE), F16_TABLE, 0.0).astype(np.float32)
+_IDENTITY = np.zeros(1, np.float32)
+
+
+def _table(stack):
+    return F16_TABLE if stack.dtype == np.uint16 else _IDENTITY
+
+
+def _decode(v, table):  # pragma: no cover - replaced by the overload below inside numba
+    return table[v] if np.issubdtype(type(v), np.integer) else np.float32(v)
+
+
+@overload(_decode, inline="always")
+def _decode_impl(v, table):
+    # chosen at compile time: float16 bits go through the table, floats pass through
+    if isinstance(v, types.Integer):
+        return lambda v, table: table[v]
+    return lambda v, table: np.float32(v)
+
+
+@nb.njit(inline="always")
+def _get(stack, table, i, y, x, c):
+    return _decode(stack[i, y, x, c], table)
+
+
+@nb.njit(parallel=True, cache=True)
+def _superpose(stack, table, idx, coef, out):
+    h, w, cout = out.shape
+    cin = stack.shape[3]
+    k = idx.shape[0]
+    for y in nb.prange(h):
+        for x in range(w):
+            for c in range(cout):
+                ci = c if cin > 1 else 0
+                acc = np.float32(0.0)
+                for j in range(k):
+                    acc += coef[j, c] * _get(stack, table, idx[j], y, x, ci)
+                out[y, x, c] = acc
+
+
+def superpose(stack, idx, coef, out=None):
+    """``out = sum_j coef[j] * stack[idx[j]]``.
+
+    Parameters
+    ----------
+    stack : (N, H, W, Cin) float32 or uint16 (float16 bits)
+    idx : (K,) int, images used;  coef : (K, Cout) float32, their weights
+    out : (H, W, Cout) float32, optional, written in place
+
+    Returns
+    -------
+    out : (H, W, Cout) float32, linear
+    """
+    idx = np.ascontiguousarray(idx, dtype=np.int64)
+    coef = np.ascontiguousarray(coef, dtype=np.float32)
+    n, h, w, _ = stack.shape
+    if out is None:
+        out = np.empty((h, w, coef.shape[1]), np.float32)
+    if len(idx) == 0:
+        out[...] = 0.0
+        return out
+    _superpose(stack, _table(stack), idx, coef, out)
+    return out
+
+
+@nb.njit(inline="always")
+def _hit_weights(t, m0, m1, m2, u0, u1, u2, s_sphere, minv, normal, offset):
+    """Barycentric weights of the ray m + s u on the flat triangle t, and s there."""
+    nu = normal[t, 0] * u0 + normal[t, 1] * u1 + normal[t, 2] * u2
+    s = s_sphere
+    if nu > 1e-12:
+        s2 = (offset[t] - (normal[t, 0] * m0 + normal[t, 1] * m1 + normal[t, 2] * m2)) / nu
+        if s2 > 0.0:
+            s = s2
+    h0 = m0 + s * u0
+    h1 = m1 + s * u1
+    h2 = m2 + s * u2
+    mi = minv[t]
+    a = max(mi[0, 0] * h0 + mi[0, 1] * h1 + mi[0, 2] * h2, 0.0)
+    b = max(mi[1, 0] * h0 + mi[1, 1] * h1 + mi[1, 2] * h2, 0.0)
+    c = max(mi[2, 0] * h0 + mi[2, 1] * h1 + mi[2, 2] * h2, 0.0)
+    tot = a + b + c
+    if tot <= 0.0:
+        return 1.0 / 3.0, 1.0 / 3.0, 1.0 / 3.0, s
+    return a / tot, b / tot, c / tot, s
+
+
+@nb.njit
+def depth_sample(m0, m1, m2, kind, l0, l1, l2, n0, n1, n2, rd, radius, dmin,
+                 minv, nbr, tris, dirs, rel, normal, offset, seed, cube_n):
+    """Depth-method weights of one light at one surface point.
+
+    ``m`` is the surface point relative to the sphere centre; ``l`` the light
+    position relative to it (kind 0) or its unit direction (kind 1); ``n`` the
+    emission normal (zero: isotropic); ``rd`` for directional lights the
+    distance from the centre to the light surface along ``l``.
+
+    Returns ``(i0, i1, i2, w0, w1, w2, flag)`` with the weights already
+    multiplied by the inverse-square factor ``|P - L_s|^2 / |P - L|^2``
+    (directional: ``|P - L_s|^2 / rd^2``) and the emission factor.
+    """
+    flag = 0
+    if kind == 0:
+        d0 = l0 - m0
+        d1 = l1 - m1
+        d2 = l2 - m2
+        d = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+        if d < dmin:
+            flag |= CLAMPED
+            if d < 1e-12 * radius:
+                # light at the point itself: no direction; take the centre's
+                ln = math.sqrt(l0 * l0 + l1 * l1 + l2 * l2)
+                if ln > 0.0:
+                    d0, d1, d2, d = l0, l1, l2, ln
+                else:
+                    d0, d1, d2, d = 0.0, 0.0, -1.0, 1.0
+        u0, u1, u2 = d0 / d, d1 / d, d2 / d
+        dist_l = max(d, dmin)
+        denom = dist_l * dist_l
+    else:
+        u0, u1, u2 = l0, l1, l2
+        denom = rd * rd
+    emit = 1.0
+    if n0 != 0.0 or n1 != 0.0 or n2 != 0.0:
+        emit = 4.0 * max(0.0, -(n0 * u0 + n1 * u1 + n2 * u2))
+    b = m0 * u0 + m1 * u1 + m2 * u2
+    c = m0 * m0 + m1 * m1 + m2 * m2 - radius * radius
+    disc = b * b - c
+    if disc < 0.0:
+        return -1, -1, -1, 0.0, 0.0, 0.0, flag | MISSED
+    s = -b + math.sqrt(disc)
+    if s <= 0.0:
+        return -1, -1, -1, 0.0, 0.0, 0.0, flag | MISSED
+    q0, q1, q2 = m0 + s * u0, m1 + s * u1, m2 + s * u2
+    t, w0, w1, w2, f = locate(q0, q1, q2, minv, nbr, tris, dirs, seed, cube_n)
+    i0, i1, i2 = tris[t, 0], tris[t, 1], tris[t, 2]
+    if f == 0:
+        w0, w1, w2, s = _hit_weights(t, m0, m1, m2, u0, u1, u2, s, minv, normal, offset)
+        dist2 = s * s
+    else:
+        flag |= OUTSIDE
+        e0 = w0 * rel[i0, 0] + w1 * rel[i1, 0] + w2 * rel[i2, 0] - m0
+        e1 = w0 * rel[i0, 1] + w1 * rel[i1, 1] + w2 * rel[i2, 1] - m1
+        e2 = w0 * rel[i0, 2] + w1 * rel[i1, 2] + w2 * rel[i2, 2] - m2
+        dist2 = e0 * e0 + e1 * e1 + e2 * e2
+    scale = emit * dist2 / denom
+    return i0, i1, i2, w0 * scale, w1 * scale, w2 * scale, flag
+
+
+@nb.njit(parallel=True, cache=True)
+def _depth_kernel(pts, step, center, radius, dmin, kinds, lvec, lnrm, lrd, inten, fb_idx, fb_w,
+                  minv, nbr, tris, dirs, rel, normal, offset, seed, cube_n, stack, table, out, flags):
+    ho, wo, cout = out.shape
+    cin = stack.shape[3]
+    nl = kinds.shape[0]
+    for yo in nb.prange(ho):
+        y = yo * step
+        for xo in range(wo):
+            x = xo * step
+            p0 = pts[y, x, 0]
+            m0 = p0 - center[0]
+            m1 = pts[y, x, 1] - center[1]
+            m2 = pts[y, x, 2] - center[2]
+            valid = p0 == p0 and pts[y, x, 2] > 0.0
+            fl = 0
+            for c in range(cout):
+                out[yo, xo, c] = 0.0
+            for li in range(nl):
+                i0 = -1
+                if valid:
+                    i0, i1, i2, w0, w1, w2, f = depth_sample(
+                        m0, m1, m2, kinds[li], lvec[li, 0], lvec[li, 1], lvec[li, 2],
+                        lnrm[li, 0], lnrm[li, 1], lnrm[li, 2], lrd[li], radius, dmin,
+                        minv, nbr, tris, dirs, rel, normal, offset, seed, cube_n)
+                    fl |= f
+                else:
+                    fl |= NO_DEPTH
+                if i0 < 0:
+                    i0, i1, i2 = fb_idx[li, 0], fb_idx[li, 1], fb_idx[li, 2]
+                    w0, w1, w2 = fb_w[li, 0], fb_w[li, 1], fb_w[li, 2]
+                for c in range(cout):
+                    ci = c if cin > 1 else 0
+                    v = (w0 * _get(stack, table, i0, y, x, ci) + w1 * _get(stack, table, i1, y, x, ci)
+                         + w2 * _get(stack, table, i2, y, x, ci))
+                    out[yo, xo, c] += np.float32(v) * inten[li, c]
+            flags[yo, xo] = fl
+
+
+def depth_relight(stack, pts, tri, lights, *, step=1, dmin):
+    """Relight with the per-pixel depth method.
+
+    Parameters
+    ----------
+    stack : (N, H, W, Cin) float32 or uint16 (float16 bits)
+    pts : (H, W, 3) float32, metres; NaN where there is no depth
+    tri : LightTriangulation
+    lights : dict of arrays (see :func:`vidcomp.relight.methods._light_arrays`)
+    step : int, evaluate every ``step``-th pixel in each direction
+    dmin : float, metres; lights closer to a point count as this far
+
+    Returns
+    -------
+    out : (ceil(H/step), ceil(W/step), Cout) float32, linear;  flags : same (H, W) uint8
+    """
+    h, w = pts.shape[:2]
+    ho, wo = -(-h // step), -(-w // step)
+    cout = lights["inten"].shape[1]
+    out = np.empty((ho, wo, cout), np.float32)
+    flags = np.zeros((ho, wo), np.uint8)
+    _depth_kernel(pts, step, tri.center, tri.radius, float(dmin), lights["kinds"], lights["vec"],
+                  lights["nrm"], lights["rd"], lights["inten"], lights["fb_idx"], lights["fb_w"],
+                  tri.minv, tri.nbr, tri.tris, tri.dirs, tri.rel, tri.normal, tri.offset, tri.seed,
+                  tri.cube_n, stack, _table(stack), out, flags)
+    return out, flags

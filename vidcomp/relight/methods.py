@@ -1,0 +1,280 @@
+"""The relighting methods, by name, and :func:`relight` which applies them.
+
+=============  ==========================================================
+``nearest``    the one dataset image whose light is closest in direction
+               (from the object's centre), scaled by the inverse square
+``barycentric`` the three dataset images around the light's direction from
+               the object's centre, interpolated; fixed-distance assumption
+``depth``      per pixel: the ray from the surface point P through the light
+               meets the triangulated light surface at L_s; the three corner
+               images are interpolated there and scaled by
+               ``|P - L_s|^2 / |P - L|^2`` (paper section 2)
+``auto``       the cheapest of these whose image differs from ``depth`` (or,
+               without a depth map, from ``barycentric``) by at most the
+               tolerance, measured on a sub-sampled grid inside the mask
+=============  ==========================================================
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..colour import eotf_inverse_sRGB
+from ..errors import InputError
+from ..lights import AreaLight, DirectionalLight, EnvironmentLight, PointLight
+from .kernels import CLAMPED, MISSED, NO_DEPTH, OUTSIDE, depth_relight, superpose
+
+__all__ = ["relight", "RelightInfo", "METHODS", "validate_method", "MIN_DISTANCE_FRACTION",
+           "AUTO_TOLERANCE", "AUTO_STEP", "expand_lights"]
+
+log = logging.getLogger("vidcomp")
+
+METHODS = ("nearest", "barycentric", "depth", "auto")
+# Lights nearer to a surface point than this fraction of the light-sphere radius
+# count as that far: the inverse-square factor is then capped at ~1e4 x the
+# dataset's own, and a light closer than that to a surface is outside what a
+# dataset sampled at the sphere can represent.
+MIN_DISTANCE_FRACTION = 0.01
+# auto: default tolerance, mean absolute difference in 8-bit sRGB gray levels
+# inside the mask, below what a viewer sees in a still (about 1 level).
+AUTO_TOLERANCE = 1.0
+# auto: evaluate the candidates on every AUTO_STEP-th pixel (1/16 of the cost).
+AUTO_STEP = 4
+
+
+def validate_method(name: str) -> str:
+    """Return ``name`` if it is a relighting method, else raise listing the valid ones."""
+    if name not in METHODS:
+        raise InputError("--method", f"unknown method {name!r}; valid: {', '.join(METHODS)}")
+    return name
+
+
+@dataclass
+class RelightInfo:
+    """What :func:`relight` did.
+
+    method : str                      the method used (auto resolved)
+    flags : (H, W) uint8 or None      per-pixel OR over lights of OUTSIDE (1),
+                                      NO_DEPTH (2), CLAMPED (4), MISSED (8); depth method only
+    light_outside : (L,) bool         per light (after area expansion): its direction
+                                      from the centre lies outside the sampled region
+    auto_errors : dict                method -> measured difference (gray levels), auto only
+    notes : list of str
+    """
+    method: str
+    flags: np.ndarray | None = None
+    light_outside: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
+    auto_errors: dict = field(default_factory=dict)
+    notes: list = field(default_factory=list)
+
+
+def expand_lights(dataset, lights):
+    """Point and directional lights only: area lights become their samples."""
+    out = []
+    for light in lights:
+        if isinstance(light, AreaLight):
+            out.extend(light.samples(dataset.center, dataset.triangulation.spacing))
+        elif isinstance(light, EnvironmentLight):
+            raise InputError(light.image, "environment lights need the fisheye radiance-map stage, "
+                                          "which this version does not have yet")
+        elif isinstance(light, (PointLight, DirectionalLight)):
+            out.append(light)
+        else:
+            raise TypeError(f"not a light: {light!r}")
+    return out
+
+
+def _light_arrays(dataset, lights, cout):
+    """Per-light arrays for the kernels, with fixed-distance (centre) weights."""
+    tri = dataset.triangulation
+    n = len(lights)
+    kinds = np.zeros(n, np.int64)
+    vec = np.zeros((n, 3))
+    nrm = np.zeros((n, 3))
+    rd = np.zeros(n)
+    inten = np.zeros((n, cout), np.float32)
+    q = np.zeros((n, 3))
+    dmin = MIN_DISTANCE_FRACTION * tri.radius
+    dist = np.ones(n)
+    for k, light in enumerate(lights):
+        inten[k] = np.broadcast_to(light.intensity, (cout,)) if light.intensity.size in (1, cout) else light.intensity[:cout]
+        if isinstance(light, PointLight):
+            vec[k] = light.position - tri.center
+            d = np.linalg.norm(vec[k])
+            dist[k] = max(d, dmin)
+            q[k] = vec[k] if d > 1e-12 * tri.radius else (0.0, 0.0, -1.0)
+            if light.emission_normal is not None:
+                nrm[k] = light.emission_normal
+        else:
+            kinds[k] = 1
+            vec[k] = light.direction
+            q[k] = light.direction
+    idx, w, outside = tri.locate(q)
+    # fixed-distance scale: flat-triangle hit from the centre (|C - L_s|) over |C - L|
+    fb_w = np.zeros((n, 3))
+    for k in range(n):
+        corners = tri.rel[idx[k]]
+        hit = w[k] @ corners
+        hit_d = np.linalg.norm(hit)
+        rd[k] = hit_d
+        if kinds[k] == 0:
+            scale = hit_d ** 2 / dist[k] ** 2
+            if nrm[k].any():
+                scale *= 4.0 * max(0.0, -float(nrm[k] @ q[k]) / max(np.linalg.norm(q[k]), 1e-300))
+        else:
+            scale = 1.0
+        fb_w[k] = w[k] * scale
+    return {"kinds": kinds, "vec": vec, "nrm": nrm, "rd": rd, "inten": inten, "q": q, "dist": dist,
+            "fb_idx": np.ascontiguousarray(idx), "fb_w": fb_w, "outside": outside.astype(bool)}
+
+
+def _fixed(dataset, la, method):
+    """Coefficients per dataset image for nearest / barycentric: (idx (K,), coef (K, C))."""
+    tri = dataset.triangulation
+    n, cout = la["inten"].shape
+    coef = {}
+    for k in range(n):
+        if method == "nearest":
+            qn = la["q"][k] / np.linalg.norm(la["q"][k])
+            i = int(np.argmax(tri.dirs @ qn))
+            if la["kinds"][k] == 0:
+                s = float(np.linalg.norm(tri.rel[i])) ** 2 / la["dist"][k] ** 2
+                if la["nrm"][k].any():
+                    s *= 4.0 * max(0.0, -float(la["nrm"][k] @ qn))
+            else:
+                s = 1.0
+            pairs = [(i, s)]
+        else:
+            pairs = zip(la["fb_idx"][k].tolist(), la["fb_w"][k].tolist())
+        for i, s in pairs:
+            if s != 0.0:
+                coef[i] = coef.get(i, 0.0) + s * la["inten"][k].astype(np.float64)
+    idx = np.array(sorted(coef), dtype=np.int64)
+    return idx, np.array([coef[i] for i in idx], dtype=np.float32).reshape(len(idx), cout)
+
+
+def _output_channels(dataset, lights):
+    return 3 if dataset.channels == 3 or any(np.asarray(l.intensity).size == 3 for l in lights) else 1
+
+
+def _run(dataset, la, method, *, step=1):
+    if method == "depth":
+        out, flags = depth_relight(dataset.images, dataset.points, dataset.triangulation, la, step=step,
+                                   dmin=MIN_DISTANCE_FRACTION * dataset.triangulation.radius)
+        return out, flags
+    idx, coef = _fixed(dataset, la, method)
+    out = superpose(dataset.images, idx, coef)
+    return (out[::step, ::step] if step > 1 else out), None
+
+
+def _gray_levels(a, b, mask):
+    """Mean absolute difference of two linear images in 8-bit sRGB levels, over ``mask``."""
+    da = np.clip(eotf_inverse_sRGB(a), 0, 1) * 255.0
+    db = np.clip(eotf_inverse_sRGB(b), 0, 1) * 255.0
+    d = np.abs(da - db).mean(axis=2)
+    return float(d[mask].mean()) if mask.any() else 0.0
+
+
+def relight(dataset, lights, *, method: str = "auto", tolerance: float = AUTO_TOLERANCE,
+            return_info: bool = False):
+    """Image of the dataset's object under novel lights.
+
+    Parameters
+    ----------
+    dataset : Dataset
+        From :func:`vidcomp.load_dataset`.
+    lights : list of PointLight, DirectionalLight, AreaLight
+        Superposed; intensities relative to one dataset light.
+    method : {'auto', 'nearest', 'barycentric', 'depth'}
+    tolerance : float
+        For ``auto``: the largest mean absolute difference from the reference
+        (``depth``, or ``barycentric`` without a depth map), in 8-bit sRGB gray
+        levels inside the object mask, that a cheaper method may have.
+    return_info : bool
+        Also return a :class:`RelightInfo`.
+
+    Returns
+    -------
+    image : (H, W, C) float32, linear
+        C is 3 when the dataset or any intensity is RGB, else the dataset's.
+        Never NaN or inf; non-negative for non-negative datasets.
+    info : RelightInfo, when ``return_info``
+
+    Notes
+    -----
+    Lights whose direction lies outside the sampled region use the nearest
+    point of the region (a warning says so; ``info.light_outside`` and the
+    OUTSIDE flag mark them).  Pixels without depth use the fixed-distance
+    weights (NO_DEPTH flag).  A light within ``MIN_DISTANCE_FRACTION`` of the
+    light-sphere radius of a surface point counts as that far (CLAMPED).
+
+    References
+    ----------
+    Koudelka, Magda, Belhumeur, Kriegman, "Image-based modeling and rendering
+    of surfaces with arbitrary BRDFs", CVPR 2001, section 2.
+    """
+    validate_method(method)
+    pts = expand_lights(dataset, lights)
+    cout = _output_channels(dataset, pts)
+    h, w = dataset.height, dataset.width
+    if not pts:
+        out = np.zeros((h, w, cout), np.float32)
+        info = RelightInfo("nearest" if method == "auto" else method)
+        return (out, info) if return_info else out
+    la = _light_arrays(dataset, pts, cout)
+    info = RelightInfo(method, light_outside=la["outside"])
+    if la["outside"].any():
+        msg = (f"{int(la['outside'].sum())} of {len(pts)} lights lie outside the sampled region: "
+               f"projected onto its nearest edge")
+        log.warning(msg)
+        info.notes.append(msg)
+    if method == "depth" and dataset.points is None:
+        raise InputError(dataset.root / "dataset.json", "method 'depth' needs a depth map; the dataset has none")
+    if method == "auto":
+        method = _choose(dataset, la, tolerance, info)
+        info.method = method
+    out, flags = _run(dataset, la, method)
+    info.flags = flags
+    if flags is not None:
+        for bit, what in ((NO_DEPTH, "have no depth (fixed-distance weights used)"),
+                          (CLAMPED, f"are nearer a light than {MIN_DISTANCE_FRACTION:g} x radius (clamped)"),
+                          (MISSED, "lie outside the light surface (fixed-distance weights used)"),
+                          (OUTSIDE, "see a light outside the sampled region (projected)")):
+            count = int(np.count_nonzero(flags & bit))
+            if count and not (bit == NO_DEPTH and dataset.mask is not None
+                              and not np.any((flags & bit).astype(bool) & dataset.mask)):
+                info.notes.append(f"{count} pixels {what}")
+    np.nan_to_num(out, copy=False, nan=0.0, posinf=0.0, neginf=0.0)
+    return (out, info) if return_info else out
+
+
+def _choose(dataset, la, tolerance, info):
+    """auto: cheapest method within ``tolerance`` of the reference on a sub-sampled grid."""
+    has_depth = dataset.points is not None
+    reference = "depth" if has_depth else "barycentric"
+    ref, _ = _run(dataset, la, reference, step=AUTO_STEP)
+    if dataset.mask is not None:
+        mask = dataset.mask[::AUTO_STEP, ::AUTO_STEP]
+    elif has_depth:
+        mask = np.isfinite(dataset.depth[::AUTO_STEP, ::AUTO_STEP])
+    else:
+        mask = np.ones(ref.shape[:2], bool)
+    chosen = reference
+    for cand in ("nearest", "barycentric"):
+        if cand == reference:
+            break
+        img, _ = _run(dataset, la, cand, step=AUTO_STEP)
+        err = _gray_levels(img, ref, mask)
+        info.auto_errors[cand] = err
+        if err <= tolerance:
+            chosen = cand
+            break
+    msg = (f"auto chose '{chosen}' (tolerance {tolerance:g} gray levels; measured against {reference}: "
+           + ", ".join(f"{k} {v:.2f}" for k, v in info.auto_errors.items()) + ")")
+    log.info(msg)
+    info.notes.append(msg)
+    return chosen

@@ -1,0 +1,372 @@
+"""Spherical Delaunay triangulation of the dataset's light positions.
+
+The lights sample part of a sphere around the object (an open quarter sphere
+with holes, typically).  Their directions from the sphere's centre are
+triangulated on the sphere (the convex hull of unit vectors is the spherical
+Delaunay triangulation); hull facets that do not lie on the sampled surface
+(the "lid" over the open side, the patches over holes) are recognised by their
+circumradius and removed.  A direction is located by a cube-map seed and a
+walk over triangle neighbours; a direction outside the sampled region is
+projected onto the nearest boundary edge and flagged, never extrapolated.
+
+Barycentric coordinates are those of the ray from the centre through the
+*flat* triangle whose corners are the light positions (the paper's
+"triangulated surface of dataset lights"): for a direction ``q``,
+``w = M^-1 q / sum(M^-1 q)`` with ``M = [L_a - C, L_b - C, L_c - C]``.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass
+
+import numba as nb
+import numpy as np
+from scipy.spatial import ConvexHull, Delaunay, QhullError, cKDTree
+
+__all__ = ["LightTriangulation", "triangulate_lights", "locate", "OUTSIDE"]
+
+OUTSIDE = 1  # flag: the direction lies outside the sampled region and was projected onto it
+
+
+@dataclass
+class LightTriangulation:
+    """Triangulated light surface.
+
+    Attributes
+    ----------
+    center : (3,) float64, metres         sphere centre (the object's centre)
+    radius : float, metres
+    rel : (N, 3) float64                  light positions minus ``center``
+    dirs : (N, 3) float64                 unit directions of ``rel``
+    tris : (T, 3) int32                   vertex indices, counter-clockwise seen from outside
+    minv : (T, 3, 3) float64              inverse of ``[rel_a, rel_b, rel_c]`` (columns)
+    normal : (T, 3) float64, offset : (T,) plane of each flat triangle: ``normal . x = offset``
+    nbr : (T, 3) int32                    triangle across the edge opposite each vertex, -1 at the boundary
+    seed : (6 * n * n,) int32             cube-map cell -> a triangle at or near it
+    cube_n : int
+    spacing : float, radians              median edge length (the angular sampling step)
+    """
+    center: np.ndarray
+    radius: float
+    rel: np.ndarray
+    dirs: np.ndarray
+    tris: np.ndarray
+    minv: np.ndarray
+    normal: np.ndarray
+    offset: np.ndarray
+    nbr: np.ndarray
+    seed: np.ndarray
+    cube_n: int
+    spacing: float
+
+    @property
+    def arrays(self):
+        """The arrays :func:`locate` takes, in its order."""
+        return self.minv, self.nbr, self.tris, self.dirs, self.seed, self.cube_n
+
+    def locate(self, q):
+        """Locate directions.
+
+        Parameters
+        ----------
+        q : (M, 3) float, directions from the centre (need not be unit)
+
+        Returns
+        -------
+        idx : (M, 3) int32 vertex indices;  w : (M, 3) float64 barycentric
+        weights (sum 1, >= 0);  flags : (M,) uint8, :data:`OUTSIDE` where projected.
+        """
+        q = np.ascontiguousarray(np.atleast_2d(q), dtype=np.float64)
+        return _locate_many(q, *self.arrays)
+
+    def boundary_edges(self):
+        """(B, 2) vertex indices of edges with a triangle on one side only."""
+        t, i = np.nonzero(self.nbr < 0)
+        return np.stack([self.tris[t, (i + 1) % 3], self.tris[t, (i + 2) % 3]], axis=1)
+
+
+def triangulate_lights(positions, center, radius, *, max_circumradius_factor: float = 2.5):
+    """Triangulate light positions on their sphere.
+
+    Parameters
+    ----------
+    positions : (N, 3) float, metres, N >= 3
+    center : (3,) float, metres; radius : float, metres
+    max_circumradius_factor : float
+        Hull facets whose angular circumradius exceeds this multiple of the
+        median are not on the sampled surface (the open side, holes) and are
+        removed.  2.5 keeps every triangle of a regular or jittered grid
+        (circumradii within ~1.5x of each other) and drops a hole of two
+        missing samples and more.
+
+    Raises
+    ------
+    ValueError
+        When the positions do not span a surface (all on one great circle, a
+        light at the centre).
+    """
+    positions = np.asarray(positions, dtype=np.float64)
+    center = np.asarray(center, dtype=np.float64)
+    rel = positions - center
+    norms = np.linalg.norm(rel, axis=1)
+    if np.any(norms < 1e-9 * max(radius, 1e-9)):
+        raise ValueError("a light position coincides with the light-surface centre")
+    dirs = rel / norms[:, None]
+    n = len(dirs)
+    if n < 3:
+        raise ValueError(f"at least 3 lights are needed, got {n}")
+    tris = _hull_triangles(dirs)
+    tris = _orient(tris, dirs)
+    det = np.linalg.det(rel[tris].transpose(0, 2, 1))
+    tris = tris[np.abs(det) > 1e-12 * np.max(norms) ** 3]
+    if len(tris) == 0:
+        raise ValueError("the light positions are degenerate (all on one great circle)")
+    # circumradius of each facet on the unit sphere: arccos(plane offset)
+    a, b, c = dirs[tris[:, 0]], dirs[tris[:, 1]], dirs[tris[:, 2]]
+    nrm = np.cross(b - a, c - a)
+    nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
+    off = np.einsum("ij,ij->i", nrm, a)
+    circ = np.arccos(np.clip(off, -1.0, 1.0))
+    if len(tris) > 1:
+        ok = off > 1e-9
+        ref = np.median(circ[ok]) if np.any(ok) else np.min(circ)
+        keep = ok & (circ <= max_circumradius_factor * ref + 1e-12)
+        if not np.any(keep):
+            keep = circ == np.min(circ)
+        tris = tris[keep]
+    tris = np.ascontiguousarray(tris, dtype=np.int32)
+
+    m = rel[tris].transpose(0, 2, 1)  # columns are the corners
+    minv = np.ascontiguousarray(np.linalg.inv(m))
+    pa, pb, pc = rel[tris[:, 0]], rel[tris[:, 1]], rel[tris[:, 2]]
+    normal = np.cross(pb - pa, pc - pa)
+    normal /= np.linalg.norm(normal, axis=1, keepdims=True)
+    offset = np.einsum("ij,ij->i", normal, pa)
+    flip = offset < 0
+    normal[flip] *= -1
+    offset[flip] *= -1
+    nbr = _neighbours(tris)
+
+    edges = np.concatenate([tris[:, [0, 1]], tris[:, [1, 2]], tris[:, [2, 0]]])
+    edge_ang = np.arccos(np.clip(np.einsum("ij,ij->i", dirs[edges[:, 0]], dirs[edges[:, 1]]), -1, 1))
+    spacing = float(np.median(edge_ang))
+    cube_n = int(np.clip(math.ceil((math.pi / 2) / max(spacing / 2, 1e-4)), 8, 256))
+    seed = _build_seeds(dirs, tris, minv, cube_n)
+    return LightTriangulation(center, float(radius), rel, dirs, tris, minv, np.ascontiguousarray(normal),
+                              np.ascontiguousarray(offset), nbr, seed, cube_n, spacing)
+
+
+def _hull_triangles(dirs):
+    if len(dirs) >= 4:
+        try:
+            return ConvexHull(dirs).simplices.astype(np.int64)
+        except QhullError:
+            pass  # flat set (e.g. lights on one small circle): triangulate in a tangent plane
+    mean = dirs.mean(axis=0)
+    if np.linalg.norm(mean) < 1e-9:
+        raise ValueError("the light positions are degenerate (all on one great circle)")
+    mean /= np.linalg.norm(mean)
+    if np.min(dirs @ mean) <= 1e-6:
+        raise ValueError("the light positions are degenerate (all on one great circle)")
+    # gnomonic projection keeps great circles straight, so planar Delaunay is spherical here
+    e1 = np.cross(mean, [1.0, 0, 0] if abs(mean[0]) < 0.9 else [0, 1.0, 0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(mean, e1)
+    proj = dirs / (dirs @ mean)[:, None]
+    xy = np.stack([proj @ e1, proj @ e2], axis=1)
+    if len(dirs) == 3:
+        return np.array([[0, 1, 2]])
+    try:
+        return Delaunay(xy).simplices.astype(np.int64)
+    except QhullError:
+        raise ValueError("the light positions are degenerate (all on one great circle)") from None
+
+
+def _orient(tris, dirs):
+    a, b, c = dirs[tris[:, 0]], dirs[tris[:, 1]], dirs[tris[:, 2]]
+    s = np.einsum("ij,ij->i", np.cross(b - a, c - a), a + b + c)
+    tris = tris.copy()
+    tris[s < 0] = tris[s < 0][:, [0, 2, 1]]
+    return tris
+
+
+def _neighbours(tris):
+    nbr = np.full(tris.shape, -1, dtype=np.int32)
+    owner = {}
+    for t, (a, b, c) in enumerate(tris.tolist()):
+        for slot, (u, v) in enumerate(((b, c), (c, a), (a, b))):
+            key = (u, v) if u < v else (v, u)
+            if key in owner:
+                t2, s2 = owner.pop(key)
+                nbr[t, slot] = t2
+                nbr[t2, s2] = t
+            else:
+                owner[key] = (t, slot)
+    return nbr
+
+
+def _cube_cell_centres(n):
+    g = (np.arange(n) + 0.5) / n * 2 - 1
+    u, v = np.meshgrid(g, g, indexing="ij")
+    u, v = u.ravel(), v.ravel()
+    one = np.ones_like(u)
+    faces = []
+    for axis in range(3):
+        for sign in (1.0, -1.0):
+            d = np.empty((u.size, 3))
+            d[:, axis] = sign * one
+            d[:, (axis + 1) % 3] = u
+            d[:, (axis + 2) % 3] = v
+            faces.append(d)
+    d = np.concatenate(faces)
+    return d / np.linalg.norm(d, axis=1, keepdims=True)
+
+
+def _build_seeds(dirs, tris, minv, n):
+    """For each cube-map cell, a triangle containing its centre, else the nearest one."""
+    centres = _cube_cell_centres(n)
+    cent = dirs[tris].mean(axis=1)
+    cent /= np.linalg.norm(cent, axis=1, keepdims=True)
+    k = min(8, len(tris))
+    _, cand = cKDTree(cent).query(centres, k=k)
+    cand = cand.reshape(len(centres), k)
+    seed = cand[:, 0].astype(np.int32)
+    w = np.einsum("tij,tj->ti", minv[cand.reshape(-1)], np.repeat(centres, k, axis=0)).reshape(len(centres), k, 3)
+    inside = np.all(w >= -1e-12, axis=2)
+    has = inside.any(axis=1)
+    first = np.argmax(inside, axis=1)
+    seed[has] = cand[has, first[has]]
+    # cells are laid out face by face exactly as _cell_index computes them
+    order = _cell_index_many(centres, n)
+    out = np.empty(len(centres), np.int32)
+    out[order] = seed
+    return out
+
+
+@nb.njit(cache=True, inline="always")
+def _cell_index(x, y, z, n):
+    ax, ay, az = abs(x), abs(y), abs(z)
+    if ax >= ay and ax >= az:
+        face, m, a, b = (0 if x >= 0 else 1), ax, y, z
+    elif ay >= az:
+        face, m, a, b = (2 if y >= 0 else 3), ay, z, x
+    else:
+        face, m, a, b = (4 if z >= 0 else 5), az, x, y
+    if m <= 0.0:
+        return 0
+    i = int((a / m + 1.0) * 0.5 * n)
+    j = int((b / m + 1.0) * 0.5 * n)
+    i = min(max(i, 0), n - 1)
+    j = min(max(j, 0), n - 1)
+    return (face * n + i) * n + j
+
+
+@nb.njit(cache=True)
+def _cell_index_many(d, n):
+    out = np.empty(d.shape[0], np.int64)
+    for k in range(d.shape[0]):
+        out[k] = _cell_index(d[k, 0], d[k, 1], d[k, 2], n)
+    return out
+
+
+@nb.njit(cache=True, inline="always")
+def _project_edge(q0, q1, q2, a0, a1, a2, b0, b1, b2):
+    """Closest point of the great-circle arc a-b to q: coefficients (s, t) of a and b."""
+    aa = a0 * a0 + a1 * a1 + a2 * a2
+    bb = b0 * b0 + b1 * b1 + b2 * b2
+    ab = a0 * b0 + a1 * b1 + a2 * b2
+    qa = q0 * a0 + q1 * a1 + q2 * a2
+    qb = q0 * b0 + q1 * b1 + q2 * b2
+    det = aa * bb - ab * ab
+    if det <= 1e-300:
+        return 1.0, 0.0
+    s = (qa * bb - qb * ab) / det
+    t = (qb * aa - qa * ab) / det
+    if s < 0.0 or t < 0.0:
+        # the nearest point is an end of the arc
+        if qa / math.sqrt(aa) >= qb / math.sqrt(bb):
+            return 1.0, 0.0
+        return 0.0, 1.0
+    return s, t
+
+
+@nb.njit(cache=True)
+def locate(q0, q1, q2, minv, nbr, tris, dirs, seed, cube_n):
+    """Locate direction q in the triangulation.
+
+    Returns ``(t, w0, w1, w2, flag)``: triangle, barycentric weights of its
+    corners (>= 0, sum 1) and :data:`OUTSIDE` when q lay outside the sampled
+    region and was projected onto a boundary edge.
+    """
+    t = seed[_cell_index(q0, q1, q2, cube_n)]
+    w0 = w1 = w2 = 0.0
+    for _ in range(4 * tris.shape[0] + 8 if tris.shape[0] < 64 else 256):
+        m = minv[t]
+        w0 = m[0, 0] * q0 + m[0, 1] * q1 + m[0, 2] * q2
+        w1 = m[1, 0] * q0 + m[1, 1] * q1 + m[1, 2] * q2
+        w2 = m[2, 0] * q0 + m[2, 1] * q1 + m[2, 2] * q2
+        s = w0 + w1 + w2
+        tol = -1e-12 * (abs(w0) + abs(w1) + abs(w2))
+        if s > 0.0 and w0 >= tol and w1 >= tol and w2 >= tol:
+            w0 = max(w0, 0.0)
+            w1 = max(w1, 0.0)
+            w2 = max(w2, 0.0)
+            s = w0 + w1 + w2
+            return t, w0 / s, w1 / s, w2 / s, 0
+        # leave through the edge opposite the most negative weight
+        slot = 0
+        if w1 < w0 and w1 <= w2:
+            slot = 1
+        elif w2 < w0 and w2 < w1:
+            slot = 2
+        nxt = nbr[t, slot]
+        if nxt < 0:
+            return _project_out(t, slot, q0, q1, q2, minv, tris, dirs)
+        t = nxt
+    # no convergence (degenerate walk): project onto the last triangle's weakest edge
+    slot = 0
+    if w1 < w0 and w1 <= w2:
+        slot = 1
+    elif w2 < w0 and w2 < w1:
+        slot = 2
+    return _project_out(t, slot, q0, q1, q2, minv, tris, dirs)
+
+
+@nb.njit(cache=True, inline="always")
+def _project_out(t, slot, q0, q1, q2, minv, tris, dirs):
+    ia = tris[t, (slot + 1) % 3]
+    ib = tris[t, (slot + 2) % 3]
+    s, u = _project_edge(q0, q1, q2, dirs[ia, 0], dirs[ia, 1], dirs[ia, 2], dirs[ib, 0], dirs[ib, 1], dirs[ib, 2])
+    p0 = s * dirs[ia, 0] + u * dirs[ib, 0]
+    p1 = s * dirs[ia, 1] + u * dirs[ib, 1]
+    p2 = s * dirs[ia, 2] + u * dirs[ib, 2]
+    m = minv[t]
+    w = np.empty(3)
+    for r in range(3):
+        w[r] = max(m[r, 0] * p0 + m[r, 1] * p1 + m[r, 2] * p2, 0.0)
+    w[slot] = 0.0
+    tot = w[0] + w[1] + w[2]
+    if tot <= 0.0:
+        w[(slot + 1) % 3] = 1.0
+        tot = 1.0
+    return t, w[0] / tot, w[1] / tot, w[2] / tot, OUTSIDE
+
+
+@nb.njit(cache=True)
+def _locate_many(q, minv, nbr, tris, dirs, seed, cube_n):
+    m = q.shape[0]
+    idx = np.empty((m, 3), np.int32)
+    w = np.empty((m, 3))
+    flags = np.zeros(m, np.uint8)
+    for k in range(m):
+        t, a, b, c, f = locate(q[k, 0], q[k, 1], q[k, 2], minv, nbr, tris, dirs, seed, cube_n)
+        idx[k, 0] = tris[t, 0]
+        idx[k, 1] = tris[t, 1]
+        idx[k, 2] = tris[t, 2]
+        w[k, 0] = a
+        w[k, 1] = b
+        w[k, 2] = c
+        flags[k] = f
+    return idx, w, flags
