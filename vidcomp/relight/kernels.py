@@ -15,7 +15,7 @@ import numpy as np
 from numba import types
 from numba.extending import overload
 
-from .triangulation import OUTSIDE, locate
+from .triangulation import OUTSIDE, locate_ray
 
 __all__ = ["F16_TABLE", "superpose", "depth_relight", "NO_DEPTH", "CLAMPED", "MISSED", "OUTSIDE"]
 
@@ -89,28 +89,6 @@ def superpose(stack, idx, coef, out=None):
     return out
 
 
-@nb.njit(inline="always")
-def _hit_weights(t, m0, m1, m2, u0, u1, u2, s_sphere, minv, normal, offset):
-    """Barycentric weights of the ray m + s u on the flat triangle t, and s there."""
-    nu = normal[t, 0] * u0 + normal[t, 1] * u1 + normal[t, 2] * u2
-    s = s_sphere
-    if nu > 1e-12:
-        s2 = (offset[t] - (normal[t, 0] * m0 + normal[t, 1] * m1 + normal[t, 2] * m2)) / nu
-        if s2 > 0.0:
-            s = s2
-    h0 = m0 + s * u0
-    h1 = m1 + s * u1
-    h2 = m2 + s * u2
-    mi = minv[t]
-    a = max(mi[0, 0] * h0 + mi[0, 1] * h1 + mi[0, 2] * h2, 0.0)
-    b = max(mi[1, 0] * h0 + mi[1, 1] * h1 + mi[1, 2] * h2, 0.0)
-    c = max(mi[2, 0] * h0 + mi[2, 1] * h1 + mi[2, 2] * h2, 0.0)
-    tot = a + b + c
-    if tot <= 0.0:
-        return 1.0 / 3.0, 1.0 / 3.0, 1.0 / 3.0, s
-    return a / tot, b / tot, c / tot, s
-
-
 @nb.njit
 def depth_sample(m0, m1, m2, kind, l0, l1, l2, n0, n1, n2, rd, radius, dmin,
                  minv, nbr, tris, dirs, rel, normal, offset, seed, cube_n):
@@ -121,9 +99,20 @@ def depth_sample(m0, m1, m2, kind, l0, l1, l2, n0, n1, n2, rd, radius, dmin,
     emission normal (zero: isotropic); ``rd`` for directional lights the
     distance from the centre to the light surface along ``l``.
 
-    Returns ``(i0, i1, i2, w0, w1, w2, flag)`` with the weights already
-    multiplied by the inverse-square factor ``|P - L_s|^2 / |P - L|^2``
-    (directional: ``|P - L_s|^2 / rd^2``) and the emission factor.
+    Returns ``(i0, i1, i2, w0, w1, w2, flag)``: the corners of the triangle
+    the ray from P through the light meets, and their barycentric weights at
+    the meeting point L_s, each already multiplied by its own inverse-square
+    factor ``|P - L_i|^2 / |P - L|^2`` (directional: ``/ rd^2``) and by the
+    emission factor.
+
+    Notes
+    -----
+    The paper scales the interpolated image by ``|P - L_s|^2 / |P - L|^2``.
+    We remove each corner's own distance instead (interpolate the images
+    normalised to unit distance, then apply the novel light's inverse square):
+    identical at the corners, and free of the flat facet's sagitta, which
+    darkens the paper's form by up to ``1 - cos(spacing / 2)`` squared
+    (1% at 12-degree sampling) and more for lights off the sphere.
     """
     flag = 0
     if kind == 0:
@@ -158,19 +147,21 @@ def depth_sample(m0, m1, m2, kind, l0, l1, l2, n0, n1, n2, rd, radius, dmin,
     if s <= 0.0:
         return -1, -1, -1, 0.0, 0.0, 0.0, flag | MISSED
     q0, q1, q2 = m0 + s * u0, m1 + s * u1, m2 + s * u2
-    t, w0, w1, w2, f = locate(q0, q1, q2, minv, nbr, tris, dirs, seed, cube_n)
+    t, w0, w1, w2, f = locate_ray(m0, m1, m2, u0, u1, u2, q0, q1, q2, minv, nbr, tris, dirs, normal, offset,
+                                  seed, cube_n)
     i0, i1, i2 = tris[t, 0], tris[t, 1], tris[t, 2]
-    if f == 0:
-        w0, w1, w2, s = _hit_weights(t, m0, m1, m2, u0, u1, u2, s, minv, normal, offset)
-        dist2 = s * s
-    else:
-        flag |= OUTSIDE
-        e0 = w0 * rel[i0, 0] + w1 * rel[i1, 0] + w2 * rel[i2, 0] - m0
-        e1 = w0 * rel[i0, 1] + w1 * rel[i1, 1] + w2 * rel[i2, 1] - m1
-        e2 = w0 * rel[i0, 2] + w1 * rel[i1, 2] + w2 * rel[i2, 2] - m2
-        dist2 = e0 * e0 + e1 * e1 + e2 * e2
-    scale = emit * dist2 / denom
-    return i0, i1, i2, w0 * scale, w1 * scale, w2 * scale, flag
+    flag |= f
+    k = emit / denom
+    return (i0, i1, i2, w0 * k * _dist2(rel, i0, m0, m1, m2), w1 * k * _dist2(rel, i1, m0, m1, m2),
+            w2 * k * _dist2(rel, i2, m0, m1, m2), flag)
+
+
+@nb.njit(inline="always")
+def _dist2(rel, i, m0, m1, m2):
+    e0 = rel[i, 0] - m0
+    e1 = rel[i, 1] - m1
+    e2 = rel[i, 2] - m2
+    return e0 * e0 + e1 * e1 + e2 * e2
 
 
 @nb.njit(parallel=True, cache=True)

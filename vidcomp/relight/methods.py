@@ -114,19 +114,18 @@ def _light_arrays(dataset, lights, cout):
             vec[k] = light.direction
             q[k] = light.direction
     idx, w, outside = tri.locate(q)
-    # fixed-distance scale: flat-triangle hit from the centre (|C - L_s|) over |C - L|
+    # fixed-distance weights: each corner's own inverse square about the centre,
+    # |C - L_i|^2 / |C - L|^2 (directional: / rd^2, rd the interpolated radius)
     fb_w = np.zeros((n, 3))
     for k in range(n):
-        corners = tri.rel[idx[k]]
-        hit = w[k] @ corners
-        hit_d = np.linalg.norm(hit)
-        rd[k] = hit_d
+        r = np.linalg.norm(tri.rel[idx[k]], axis=1)
+        rd[k] = float(w[k] @ r)
         if kinds[k] == 0:
-            scale = hit_d ** 2 / dist[k] ** 2
+            scale = r ** 2 / dist[k] ** 2
             if nrm[k].any():
-                scale *= 4.0 * max(0.0, -float(nrm[k] @ q[k]) / max(np.linalg.norm(q[k]), 1e-300))
+                scale = scale * 4.0 * max(0.0, -float(nrm[k] @ q[k]) / max(np.linalg.norm(q[k]), 1e-300))
         else:
-            scale = 1.0
+            scale = r ** 2 / rd[k] ** 2
         fb_w[k] = w[k] * scale
     return {"kinds": kinds, "vec": vec, "nrm": nrm, "rd": rd, "inten": inten, "q": q, "dist": dist,
             "fb_idx": np.ascontiguousarray(idx), "fb_w": fb_w, "outside": outside.astype(bool)}

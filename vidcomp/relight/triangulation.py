@@ -370,3 +370,43 @@ def _locate_many(q, minv, nbr, tris, dirs, seed, cube_n):
         w[k, 2] = c
         flags[k] = f
     return idx, w, flags
+
+
+@nb.njit(cache=True)
+def locate_ray(m0, m1, m2, u0, u1, u2, q0, q1, q2, minv, nbr, tris, dirs, normal, offset, seed, cube_n):
+    """Where the ray ``m + s u`` (m relative to the centre, s > 0) meets the flat triangulated surface.
+
+    ``q`` is where the ray meets the sphere (it seeds the walk and is projected
+    when the ray leaves the sampled region).  Walking over the flat facets
+    themselves keeps the weights continuous across every edge (neighbouring
+    facets share their edges), which locating by the sphere point would not.
+
+    Returns ``(t, w0, w1, w2, flag)`` as :func:`locate`.
+    """
+    t = seed[_cell_index(q0, q1, q2, cube_n)]
+    for _ in range(4 * tris.shape[0] + 8 if tris.shape[0] < 64 else 256):
+        nu = normal[t, 0] * u0 + normal[t, 1] * u1 + normal[t, 2] * u2
+        if nu <= 1e-9:
+            break  # ray (nearly) parallel to this facet: decide on the sphere point instead
+        s = (offset[t] - (normal[t, 0] * m0 + normal[t, 1] * m1 + normal[t, 2] * m2)) / nu
+        h0, h1, h2 = m0 + s * u0, m1 + s * u1, m2 + s * u2
+        mi = minv[t]
+        w0 = mi[0, 0] * h0 + mi[0, 1] * h1 + mi[0, 2] * h2
+        w1 = mi[1, 0] * h0 + mi[1, 1] * h1 + mi[1, 2] * h2
+        w2 = mi[2, 0] * h0 + mi[2, 1] * h1 + mi[2, 2] * h2
+        if w0 >= -1e-12 and w1 >= -1e-12 and w2 >= -1e-12 and s > 0.0:
+            w0 = max(w0, 0.0)
+            w1 = max(w1, 0.0)
+            w2 = max(w2, 0.0)
+            tot = w0 + w1 + w2
+            return t, w0 / tot, w1 / tot, w2 / tot, 0
+        slot = 0
+        if w1 < w0 and w1 <= w2:
+            slot = 1
+        elif w2 < w0 and w2 < w1:
+            slot = 2
+        nxt = nbr[t, slot]
+        if nxt < 0:
+            return _project_out(t, slot, q0, q1, q2, minv, tris, dirs)
+        t = nxt
+    return locate(q0, q1, q2, minv, nbr, tris, dirs, seed, cube_n)

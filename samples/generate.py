@@ -1,0 +1,248 @@
+"""Physically based sample scenes (Mitsuba 3, ``scalar_rgb`` on the CPU).
+
+Writes a spec-conformant illumination dataset of a hard object, its
+background dataset, depth map, mask, and ground-truth renders under novel
+lights::
+
+    python samples/generate.py                    # the committed sample: samples/statue
+    python samples/generate.py --step 5 -o /tmp/statue5 --width 320 --height 240
+
+The object ("statue"): an anisotropic rough-gold sphere (alpha_u != alpha_v)
+on a pedestal with a checkerboard (spatially varying) diffuse albedo, beside a
+red rough-plastic post; it shadows itself and the floor and wall, and the post
+and sphere interreflect (path tracer, 4 bounces).  Lights are isotropic point
+emitters on a sphere of radius 0.6 m about the object, over the upper front
+quarter sphere, on a grid with a block of missing samples (as real captures
+have).  Depth and mask come from ray casts through pixel centres with the
+dataset's own K (OpenCV convention), so they match the spec exactly; the
+renderer's camera is checked against K in the tests (tests/test_samples.py).
+
+Units: one dataset light is a Mitsuba point light of radiant intensity
+``UNIT_INTENSITY``; a lighting-file intensity k is ``k * UNIT_INTENSITY``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import shutil
+import sys
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parent))
+
+from vidcomp.io import write_image  # noqa: E402
+from vidcomp.synthetic import angles_to_dirs  # noqa: E402
+
+UNIT_INTENSITY = 1.5          # Mitsuba radiant intensity of one dataset light (W/sr)
+CENTER = np.array([0.0, 0.05, 1.0])
+RADIUS = 0.6
+HOLE = (-30.0, -6.0, 40.0, 60.0)  # azimuth, elevation ranges (deg) left unsampled
+
+
+def _mi():
+    import mitsuba as mi
+    mi.set_variant("scalar_rgb")
+    return mi
+
+
+def camera(width, height):
+    fx = 150.0 * width / 128.0
+    return fx, np.array([[fx, 0, (width - 1) / 2], [0, fx, (height - 1) / 2], [0, 0, 1.0]])
+
+
+def base_scene(width, height, spp, *, with_object=True, max_depth=4):
+    mi = _mi()
+    T = mi.ScalarTransform4f
+    fx, _ = camera(width, height)
+    fov = math.degrees(2 * math.atan(width / 2 / fx))
+    d = {
+        "type": "scene",
+        "integrator": {"type": "path", "max_depth": max_depth},
+        "sensor": {"type": "perspective", "fov": fov, "fov_axis": "x",
+                   "to_world": T().look_at(origin=[0, 0, 0], target=[0, 0, 1], up=[0, -1, 0]),
+                   "film": {"type": "hdrfilm", "width": width, "height": height, "rfilter": {"type": "box"},
+                            "pixel_format": "rgb"},
+                   "sampler": {"type": "independent", "sample_count": spp}},
+        # floor (y = 0.2, y points down) and back wall (z = 1.35), grey diffuse
+        "floor": {"type": "rectangle",
+                  "to_world": T().translate([0, 0.2, 1.0]) @ T().rotate([1, 0, 0], -90) @ T().scale(1.5),
+                  "bsdf": {"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.55, 0.5, 0.45]}}},
+        "wall": {"type": "rectangle", "to_world": T().translate([0, 0, 1.35]) @ T().rotate([0, 1, 0], 180)
+                 @ T().scale(1.5),
+                 "bsdf": {"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.45, 0.5, 0.55]}}},
+    }
+    if with_object:
+        d["ball"] = {"type": "sphere", "center": [-0.03, 0.01, 1.0], "radius": 0.09,
+                     "bsdf": {"type": "roughconductor", "material": "Au", "distribution": "ggx",
+                              "alpha_u": 0.12, "alpha_v": 0.4}}
+        d["pedestal"] = {"type": "cube",
+                         "to_world": T().translate([-0.03, 0.15, 1.0]) @ T().scale([0.12, 0.05, 0.1]),
+                         "bsdf": {"type": "diffuse", "reflectance": {
+                             "type": "checkerboard", "color0": {"type": "rgb", "value": [0.8, 0.8, 0.75]},
+                             "color1": {"type": "rgb", "value": [0.15, 0.3, 0.6]},
+                             "to_uv": mi.ScalarTransform3f().scale([4, 4])}}}
+        d["post"] = {"type": "cylinder", "p0": [0.11, 0.2, 0.97], "p1": [0.11, -0.06, 0.97], "radius": 0.025,
+                     "bsdf": {"type": "roughplastic", "diffuse_reflectance": {"type": "rgb", "value": [0.7, 0.1, 0.08]},
+                              "alpha": 0.15}}
+        d["post_cap"] = {"type": "disk", "to_world": T().translate([0.11, -0.06, 0.97]) @ T().rotate([1, 0, 0], 90)
+                         @ T().scale(0.025),
+                         "bsdf": {"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.7, 0.1, 0.08]}}}
+    return d
+
+
+def emitter_dicts(light, mi):
+    """Mitsuba emitters for one light of a lighting file (spec 3.1)."""
+    T = mi.ScalarTransform4f
+    k = np.broadcast_to(np.asarray(light.get("intensity", 1.0), float), (3,)) * UNIT_INTENSITY
+    kind = light["type"]
+    if kind == "point":
+        return [{"type": "point", "position": list(map(float, light["position"])),
+                 "intensity": {"type": "rgb", "value": k.tolist()}}]
+    if kind == "directional":
+        dvec = np.asarray(light["direction"], float)
+        dvec /= np.linalg.norm(dvec)
+        return [{"type": "directional", "direction": (-dvec).tolist(),
+                 "irradiance": {"type": "rgb", "value": (k / RADIUS ** 2).tolist()}}]
+    if kind == "area":
+        c, u, v = (np.asarray(light[key], float) for key in ("center", "u", "v"))
+        if light.get("emission", "isotropic") != "lambertian":
+            raise ValueError("the renderer's area emitter is Lambertian: use emission 'lambertian'")
+        n = np.cross(u, v)
+        area = float(np.linalg.norm(n))
+        n /= area
+        m = np.eye(4)
+        m[:3, 0], m[:3, 1], m[:3, 2], m[:3, 3] = u / 2, v / 2, n, c
+        # same power as an isotropic point of intensity k: radiance = 4 k / A
+        return [{"type": "rectangle", "to_world": T(m.tolist()),
+                 "emitter": {"type": "area", "radiance": {"type": "rgb", "value": (4 * k / area).tolist()}}}]
+    raise ValueError(f"light type {kind} not rendered here")
+
+
+def render(scene_dict, lights, seed=0):
+    mi = _mi()
+    d = dict(scene_dict)
+    for i, light in enumerate(lights):
+        for j, e in enumerate(emitter_dicts(light, mi)):
+            d[f"light_{i}_{j}"] = e
+    scene = mi.load_dict(d)
+    return np.array(mi.render(scene, seed=seed), dtype=np.float32)
+
+
+def geometry(width, height):
+    """z-depth (NaN: nothing) and object mask from ray casts through pixel centres."""
+    mi = _mi()
+    _, K = camera(width, height)
+    with_obj = mi.load_dict(base_scene(width, height, 1))
+    kinv = np.linalg.inv(K)
+    depth = np.full((height, width), np.nan, np.float32)
+    mask = np.zeros((height, width), bool)
+    object_ids = {"ball", "pedestal", "post", "post_cap"}
+    for v in range(height):
+        for u in range(width):
+            d = kinv @ np.array([u, v, 1.0])
+            ray = mi.Ray3f(mi.Point3f(0, 0, 0), mi.Vector3f(*(d / np.linalg.norm(d))))
+            si = with_obj.ray_intersect(ray)
+            if si.is_valid():
+                depth[v, u] = float(si.p[2])
+                mask[v, u] = si.shape.id() in object_ids
+    return depth, mask
+
+
+def light_grid(step):
+    a = np.arange(-90 + step / 2, 90, step)
+    e = np.arange(step / 2, 90, step)
+    aa, ee = (x.ravel() for x in np.meshgrid(a, e))
+    a0, a1, e0, e1 = HOLE
+    keep = ~((aa > a0) & (aa < a1) & (ee > e0) & (ee < e1))
+    return CENTER + RADIUS * angles_to_dirs(aa[keep], ee[keep])
+
+
+def novel_lights(step):
+    """Named ground-truth lightings: between samples, near (R/3), directional, area, several."""
+    h = step / 2
+    mid = angles_to_dirs(np.array([12.0 + h, -55.0 + h, 40.0 + h]) - 0.3 * step, np.array([30.0 + h, 18.0 + h, 66.0]))
+    between = [{"type": "point", "position": (CENTER + RADIUS * d).round(5).tolist(), "intensity": 1.0} for d in mid]
+    near = [{"type": "point", "position": (CENTER + RADIUS / 3 * d).round(5).tolist(), "intensity": 0.15}
+            for d in mid]
+    out = {f"between_{i}": [l] for i, l in enumerate(between)}
+    out.update({f"near_{i}": [l] for i, l in enumerate(near)})
+    out["directional"] = [{"type": "directional", "direction": angles_to_dirs(20.0, 50.0).round(5).tolist(),
+                           "intensity": 1.0}]
+    out["area"] = [{"type": "area", "center": [0.0, -0.55, 0.85], "u": [0.2, 0, 0], "v": [0, 0, -0.2],
+                    "emission": "lambertian", "intensity": 1.0}]
+    out["several"] = [dict(between[0], intensity=[0.8, 0.6, 0.4]), dict(between[1], intensity=[0.2, 0.4, 0.9])]
+    return out
+
+
+def write_dataset(root, width, height, positions, images_fn, *, depth=None, mask=None, background=None,
+                  progress=True):
+    root.mkdir(parents=True, exist_ok=True)
+    (root / "lights").mkdir(exist_ok=True)
+    _, K = camera(width, height)
+    lights = []
+    for i, p in enumerate(positions):
+        name = f"lights/{i:04d}.exr"
+        write_image(root / name, images_fn(p, i))
+        lights.append({"image": name, "position": [round(float(x), 6) for x in p]})
+        if progress:
+            print(f"\r{root.name}: {i + 1}/{len(positions)}", end="", flush=True, file=sys.stderr)
+    if progress:
+        print()
+    doc = {"format": "vidcomp.dataset/1", "width": width, "height": height,
+           "intrinsics": {"fx": K[0, 0], "fy": K[1, 1], "cx": K[0, 2], "cy": K[1, 2]},
+           "color": "linear",
+           "light_surface": {"kind": "sphere", "center": CENTER.tolist(), "radius": RADIUS},
+           "lights": lights}
+    if depth is not None:
+        write_image(root / "depth.exr", np.nan_to_num(depth, nan=0.0), pixel_format="float")
+        doc["depth"] = "depth.exr"
+    if mask is not None:
+        write_image(root / "mask.png", mask.astype(np.float32), transfer="linear")
+        doc["mask"] = "mask.png"
+    if background is not None:
+        doc["background"] = background
+    (root / "dataset.json").write_text(json.dumps(doc, indent=1))
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("-o", "--output", default=str(HERE / "statue"))
+    ap.add_argument("--step", type=float, default=12.0, help="light sampling step, degrees")
+    ap.add_argument("--width", type=int, default=128)
+    ap.add_argument("--height", type=int, default=96)
+    ap.add_argument("--spp", type=int, default=48, help="samples per pixel, dataset images")
+    ap.add_argument("--truth-spp", type=int, default=128, help="samples per pixel, ground truth")
+    args = ap.parse_args(argv)
+    out = Path(args.output)
+    if out.exists():
+        shutil.rmtree(out)
+    w, h = args.width, args.height
+    positions = light_grid(args.step)
+    depth, mask = geometry(w, h)
+    obj = base_scene(w, h, args.spp)
+    bg = base_scene(w, h, args.spp, with_object=False)
+
+    def unit(p):
+        return {"type": "point", "position": p.tolist(), "intensity": 1.0}
+
+    write_dataset(out / "dataset", w, h, positions, lambda p, i: render(obj, [unit(p)], seed=i),
+                  depth=depth, mask=mask, background="../background")
+    write_dataset(out / "background", w, h, positions, lambda p, i: render(bg, [unit(p)], seed=i))
+    (out / "truth").mkdir()
+    truth_scene = base_scene(w, h, args.truth_spp)
+    for name, lights in novel_lights(args.step).items():
+        (out / "truth" / f"{name}.json").write_text(json.dumps({"lights": lights}, indent=1))
+        write_image(out / "truth" / f"{name}.exr", render(truth_scene, lights, seed=12345))
+        print("truth", name)
+    meta = {"generator": "samples/generate.py", "step_deg": args.step, "spp": args.spp,
+            "truth_spp": args.truth_spp, "unit_intensity": UNIT_INTENSITY, "hole_deg": HOLE}
+    (out / "sample.json").write_text(json.dumps(meta, indent=1))
+
+
+if __name__ == "__main__":
+    main()

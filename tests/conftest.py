@@ -1,0 +1,73 @@
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from vidcomp.io import write_image  # noqa: E402
+from vidcomp.synthetic import AnalyticScene, make_dataset, quarter_sphere_directions  # noqa: E402
+
+SAMPLE = ROOT / "samples" / "statue"
+
+
+def gray_levels(a, b, mask):
+    """Mean absolute difference in 8-bit sRGB levels over mask (a, b linear)."""
+    from vidcomp.colour import eotf_inverse_sRGB
+    da = np.clip(eotf_inverse_sRGB(a), 0, 1) * 255
+    db = np.clip(eotf_inverse_sRGB(b), 0, 1) * 255
+    return float(np.abs(da - db).mean(axis=2)[mask].mean())
+
+
+@pytest.fixture(scope="session")
+def phong_scene():
+    return AnalyticScene(brdf="phong")
+
+
+@pytest.fixture(scope="session")
+def phong5(phong_scene):
+    return make_dataset(phong_scene, quarter_sphere_directions(5.0))
+
+
+@pytest.fixture(scope="session")
+def phong10(phong_scene):
+    return make_dataset(phong_scene, quarter_sphere_directions(10.0))
+
+
+def write_dataset_dir(root: Path, ds, *, images_ext=".exr", extra=None, with_depth=True):
+    """Write an in-memory dataset as a spec directory; returns the dataset.json dict."""
+    root.mkdir(parents=True, exist_ok=True)
+    (root / "lights").mkdir(exist_ok=True)
+    lights = []
+    for i, p in enumerate(ds.positions):
+        name = f"lights/{i:04d}{images_ext}"
+        write_image(root / name, ds.images[i])
+        lights.append({"image": name, "position": p.tolist()})
+    doc = {"format": "vidcomp.dataset/1", "width": ds.width, "height": ds.height,
+           "intrinsics": {"fx": ds.K[0, 0], "fy": ds.K[1, 1], "cx": ds.K[0, 2], "cy": ds.K[1, 2]},
+           "light_surface": {"kind": "sphere", "center": ds.center.tolist(), "radius": ds.radius},
+           "lights": lights}
+    if with_depth and ds.depth is not None:
+        write_image(root / "depth.exr", np.nan_to_num(ds.depth), pixel_format="float")
+        doc["depth"] = "depth.exr"
+    if ds.mask is not None:
+        write_image(root / "mask.png", ds.mask.astype(np.float32), transfer="linear")
+        doc["mask"] = "mask.png"
+    if extra:
+        doc.update(extra)
+    (root / "dataset.json").write_text(json.dumps(doc))
+    return doc
+
+
+@pytest.fixture(scope="session")
+def small_dataset_dir(tmp_path_factory):
+    """A small analytic dataset on disk (10-degree sampling, 64x48)."""
+    scene = AnalyticScene(width=64, height=48, f=90.0, brdf="phong")
+    ds = make_dataset(scene, quarter_sphere_directions(10.0))
+    root = tmp_path_factory.mktemp("ds") / "dataset"
+    write_dataset_dir(root, ds)
+    return root

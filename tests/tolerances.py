@@ -1,0 +1,35 @@
+"""Every tolerance the tests use, with why it is that number.
+
+Errors are mean absolute differences in 8-bit sRGB gray levels inside the
+object mask (what a viewer of an 8-bit frame sees), unless named otherwise.
+"""
+
+# A light exactly at a dataset position must reproduce that image: float32
+# accumulation of one weight-1 image; relative error of a few float32 ulps.
+EXACT_REL = 1e-5
+
+# float16 store against float32: half has an 11-bit significand (rel. 4.9e-4).
+F16_REL = 1e-3
+
+# Analytic sphere + wall, 5-degree sampling, light between samples at the
+# light radius: interpolation error of a smooth cosine lobe sampled every
+# 5 degrees (measured 1.2-1.4 levels); bound with margin for other midpoints.
+ANALYTIC_BETWEEN_5DEG = 2.0
+
+# Same, near light at 1/3 of the light radius, depth method, on the sphere
+# (the wall's cast-shadow edge is a discontinuity: excluded here).  Measured
+# 2.8 to 5.1 over the three test lights at 5 degrees (the light is 0.05 m from
+# the sphere: directions from P spread over ~100 degrees of the light sphere);
+# halving the step must cut it by at least CONVERGENCE_FACTOR: the terminator
+# (the kink of max(0, n.l)) and the highlight make the convergence first
+# order overall (measured 2.0 to 3.5 from 10 to 5 degrees), so 1.6.
+ANALYTIC_NEAR_5DEG_SPHERE = 6.5
+CONVERGENCE_FACTOR = 1.6
+
+# Physically based sample (12-degree sampling, 48 spp dataset, 128 spp truth):
+# measured per method; bounds sit ~25% above the measurement so that a
+# regenerated sample (new noise) passes and a broken method does not.
+SAMPLE_BETWEEN = {"nearest": 17.0, "barycentric": 7.5, "depth": 7.5}
+SAMPLE_NEAR = {"depth": 18.0}
+# the camera of the renderer against the dataset's K (issue: better than 0.5 px)
+CAMERA_PX = 0.5
