@@ -110,7 +110,10 @@ def _cmd_pack(args):
 
 def main(argv=None) -> int:
     parser = _build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help, --version, usage errors
+        return int(exc.code or 0)
     logging.basicConfig(format="vidcomp: %(levelname)s: %(message)s",
                         level=logging.WARNING if args.quiet else logging.INFO, stream=sys.stderr)
     logging.getLogger("numba").setLevel(logging.WARNING)
