@@ -115,7 +115,7 @@ def main(argv=None) -> int:
     except SystemExit as exc:  # --help, --version, usage errors
         return int(exc.code or 0)
     logging.basicConfig(format="vidcomp: %(levelname)s: %(message)s",
-                        level=logging.WARNING if args.quiet else logging.INFO, stream=sys.stderr)
+                        level=logging.WARNING if args.quiet else logging.INFO, stream=sys.stderr, force=True)
     logging.getLogger("numba").setLevel(logging.WARNING)
     if not args.command:
         parser.print_help(sys.stderr)
