@@ -70,7 +70,7 @@ def base_scene(width, height, spp, *, with_object=True, max_depth=4):
                    "sampler": {"type": "independent", "sample_count": spp}},
         # floor (y = 0.2, y points down) and back wall (z = 1.35), grey diffuse
         "floor": {"type": "rectangle",
-                  "to_world": T().translate([0, 0.2, 1.0]) @ T().rotate([1, 0, 0], -90) @ T().scale(1.5),
+                  "to_world": T().translate([0, 0.2, 1.0]) @ T().rotate([1, 0, 0], 90) @ T().scale(1.5),
                   "bsdf": {"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.55, 0.5, 0.45]}}},
         "wall": {"type": "rectangle", "to_world": T().translate([0, 0, 1.35]) @ T().rotate([0, 1, 0], 180)
                  @ T().scale(1.5),

@@ -26,10 +26,14 @@ ANALYTIC_BETWEEN_5DEG = 2.0
 ANALYTIC_NEAR_5DEG_SPHERE = 6.5
 CONVERGENCE_FACTOR = 1.6
 
-# Physically based sample (12-degree sampling, 48 spp dataset, 128 spp truth):
-# measured per method; bounds sit ~25% above the measurement so that a
+# Physically based sample (12-degree sampling, 48 spp dataset, 128 spp truth,
+# a block of 4 missing lights): measured per method (between: nearest 8.3-12.3,
+# barycentric 3.4-5.0, depth 3.3-4.9; near at R/3: depth 7.7-12.6; directional
+# 4.8; area 8.0).  Bounds sit ~30% above the worst measurement so that a
 # regenerated sample (new noise) passes and a broken method does not.
-SAMPLE_BETWEEN = {"nearest": 17.0, "barycentric": 7.5, "depth": 7.5}
-SAMPLE_NEAR = {"depth": 18.0}
+SAMPLE_BETWEEN = {"nearest": 16.0, "barycentric": 6.5, "depth": 6.5}
+SAMPLE_NEAR = 16.5
+SAMPLE_DIRECTIONAL = 6.5
+SAMPLE_AREA = 10.5
 # the camera of the renderer against the dataset's K (issue: better than 0.5 px)
 CAMERA_PX = 0.5

@@ -49,19 +49,49 @@ def _get(stack, table, i, y, x, c):
     return _decode(stack[i, y, x, c], table)
 
 
+@nb.njit(inline="always")
+def _f16_row(bits, buf):
+    """float16 bits -> float32 values, vectorisable: the exponent rebias is a multiply by 2^112."""
+    u = buf.view(np.uint32)
+    for i in range(bits.shape[0]):
+        h = np.uint32(bits[i])
+        u[i] = (h & np.uint32(0x7FFF)) << np.uint32(13)
+    f = buf
+    for i in range(bits.shape[0]):
+        v = f[i] * np.float32(5.192296858534828e33)  # 2^112
+        f[i] = -v if bits[i] & 0x8000 else v
+    return f
+
+
 @nb.njit(parallel=True, cache=True)
-def _superpose(stack, table, idx, coef, out):
+def _superpose_f16(stack, idx, coef, out):
     h, w, cout = out.shape
     cin = stack.shape[3]
     k = idx.shape[0]
     for y in nb.prange(h):
-        for x in range(w):
-            for c in range(cout):
-                ci = c if cin > 1 else 0
-                acc = np.float32(0.0)
-                for j in range(k):
-                    acc += coef[j, c] * _get(stack, table, idx[j], y, x, ci)
-                out[y, x, c] = acc
+        buf = np.empty(w * cin, np.float32)
+        acc = np.zeros(w * cout, np.float32)
+        for j in range(k):
+            vals = _f16_row(stack[idx[j], y].reshape(w * cin), buf)
+            for x in range(w):
+                for c in range(cout):
+                    acc[x * cout + c] += coef[j, c] * vals[x * cin + (c if cin > 1 else 0)]
+        out[y] = acc.reshape(w, cout)
+
+
+@nb.njit(parallel=True, cache=True)
+def _superpose_f32(stack, idx, coef, out):
+    h, w, cout = out.shape
+    cin = stack.shape[3]
+    k = idx.shape[0]
+    for y in nb.prange(h):
+        acc = np.zeros(w * cout, np.float32)
+        for j in range(k):
+            vals = stack[idx[j], y].reshape(w * cin)
+            for x in range(w):
+                for c in range(cout):
+                    acc[x * cout + c] += coef[j, c] * vals[x * cin + (c if cin > 1 else 0)]
+        out[y] = acc.reshape(w, cout)
 
 
 def superpose(stack, idx, coef, out=None):
@@ -85,7 +115,10 @@ def superpose(stack, idx, coef, out=None):
     if len(idx) == 0:
         out[...] = 0.0
         return out
-    _superpose(stack, _table(stack), idx, coef, out)
+    if stack.dtype == np.uint16:
+        _superpose_f16(stack, idx, coef, out)
+    else:
+        _superpose_f32(stack, idx, coef.astype(np.float32), out)
     return out
 
 

@@ -247,7 +247,6 @@ def relight(dataset, lights, *, method: str = "auto", tolerance: float = AUTO_TO
             if count and not (bit == NO_DEPTH and dataset.mask is not None
                               and not np.any((flags & bit).astype(bool) & dataset.mask)):
                 info.notes.append(f"{count} pixels {what}")
-    np.nan_to_num(out, copy=False, nan=0.0, posinf=0.0, neginf=0.0)
     return (out, info) if return_info else out
 
 

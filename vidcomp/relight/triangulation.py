@@ -303,10 +303,9 @@ def locate(q0, q1, q2, minv, nbr, tris, dirs, seed, cube_n):
     t = seed[_cell_index(q0, q1, q2, cube_n)]
     w0 = w1 = w2 = 0.0
     for _ in range(4 * tris.shape[0] + 8 if tris.shape[0] < 64 else 256):
-        m = minv[t]
-        w0 = m[0, 0] * q0 + m[0, 1] * q1 + m[0, 2] * q2
-        w1 = m[1, 0] * q0 + m[1, 1] * q1 + m[1, 2] * q2
-        w2 = m[2, 0] * q0 + m[2, 1] * q1 + m[2, 2] * q2
+        w0 = minv[t, 0, 0] * q0 + minv[t, 0, 1] * q1 + minv[t, 0, 2] * q2
+        w1 = minv[t, 1, 0] * q0 + minv[t, 1, 1] * q1 + minv[t, 1, 2] * q2
+        w2 = minv[t, 2, 0] * q0 + minv[t, 2, 1] * q1 + minv[t, 2, 2] * q2
         s = w0 + w1 + w2
         tol = -1e-12 * (abs(w0) + abs(w1) + abs(w2))
         if s > 0.0 and w0 >= tol and w1 >= tol and w2 >= tol:
@@ -342,16 +341,22 @@ def _project_out(t, slot, q0, q1, q2, minv, tris, dirs):
     p0 = s * dirs[ia, 0] + u * dirs[ib, 0]
     p1 = s * dirs[ia, 1] + u * dirs[ib, 1]
     p2 = s * dirs[ia, 2] + u * dirs[ib, 2]
-    m = minv[t]
-    w = np.empty(3)
-    for r in range(3):
-        w[r] = max(m[r, 0] * p0 + m[r, 1] * p1 + m[r, 2] * p2, 0.0)
-    w[slot] = 0.0
-    tot = w[0] + w[1] + w[2]
-    if tot <= 0.0:
-        w[(slot + 1) % 3] = 1.0
+    w0 = max(minv[t, 0, 0] * p0 + minv[t, 0, 1] * p1 + minv[t, 0, 2] * p2, 0.0)
+    w1 = max(minv[t, 1, 0] * p0 + minv[t, 1, 1] * p1 + minv[t, 1, 2] * p2, 0.0)
+    w2 = max(minv[t, 2, 0] * p0 + minv[t, 2, 1] * p1 + minv[t, 2, 2] * p2, 0.0)
+    if slot == 0:
+        w0 = 0.0
+    elif slot == 1:
+        w1 = 0.0
+    else:
+        w2 = 0.0
+    tot = w0 + w1 + w2
+    if tot <= 0.0:  # degenerate projection: the nearer end of the edge
+        w0 = 1.0 if slot == 2 else 0.0
+        w1 = 1.0 if slot == 0 else 0.0
+        w2 = 1.0 if slot == 1 else 0.0
         tot = 1.0
-    return t, w[0] / tot, w[1] / tot, w[2] / tot, OUTSIDE
+    return t, w0 / tot, w1 / tot, w2 / tot, OUTSIDE
 
 
 @nb.njit(cache=True)
@@ -390,10 +395,9 @@ def locate_ray(m0, m1, m2, u0, u1, u2, q0, q1, q2, minv, nbr, tris, dirs, normal
             break  # ray (nearly) parallel to this facet: decide on the sphere point instead
         s = (offset[t] - (normal[t, 0] * m0 + normal[t, 1] * m1 + normal[t, 2] * m2)) / nu
         h0, h1, h2 = m0 + s * u0, m1 + s * u1, m2 + s * u2
-        mi = minv[t]
-        w0 = mi[0, 0] * h0 + mi[0, 1] * h1 + mi[0, 2] * h2
-        w1 = mi[1, 0] * h0 + mi[1, 1] * h1 + mi[1, 2] * h2
-        w2 = mi[2, 0] * h0 + mi[2, 1] * h1 + mi[2, 2] * h2
+        w0 = minv[t, 0, 0] * h0 + minv[t, 0, 1] * h1 + minv[t, 0, 2] * h2
+        w1 = minv[t, 1, 0] * h0 + minv[t, 1, 1] * h1 + minv[t, 1, 2] * h2
+        w2 = minv[t, 2, 0] * h0 + minv[t, 2, 1] * h1 + minv[t, 2, 2] * h2
         if w0 >= -1e-12 and w1 >= -1e-12 and w2 >= -1e-12 and s > 0.0:
             w0 = max(w0, 0.0)
             w1 = max(w1, 0.0)

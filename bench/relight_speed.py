@@ -1,0 +1,93 @@
+"""Time per relit image, each method, 720x480 and 1920x1080, 1 and 3 point lights.
+
+Every figure is also printed as a ratio to a roofline measured in the same run:
+a numpy copy of the bytes the method must touch (the images it reads plus the
+float32 output it writes).  The depth method is also compared with a
+straightforward numpy implementation (vectorised, fancy indexing).
+
+    python bench/relight_speed.py [--sizes 720x480,1920x1080] [--step 10]
+"""
+
+import argparse
+
+import numpy as np
+from _common import machine, timeit
+
+from vidcomp import PointLight, relight
+from vidcomp.relight.methods import _fixed, _light_arrays, expand_lights
+from vidcomp.synthetic import AnalyticScene, angles_to_dirs, make_dataset, quarter_sphere_directions
+
+
+def build(width, height, step):
+    scene = AnalyticScene(width=width, height=height, f=220.0 * width / 160, brdf="phong")
+    ds = make_dataset(scene, quarter_sphere_directions(step))
+    ds.images = np.ascontiguousarray(np.repeat(ds.images, 3, axis=3).astype(np.float16).view(np.uint16))
+    return ds
+
+
+def numpy_depth(ds, light):
+    """Reference: the depth method in plain numpy (fancy indexing), one point light."""
+    tri = ds.triangulation
+    pts = ds.points.reshape(-1, 3).astype(np.float64)
+    m = pts - tri.center
+    lrel = light.position - tri.center
+    d = lrel - m
+    dist = np.linalg.norm(d, axis=1)
+    u = d / dist[:, None]
+    b = np.sum(m * u, 1)
+    c = np.sum(m * m, 1) - tri.radius ** 2
+    s = -b + np.sqrt(np.maximum(b * b - c, 0))
+    q = m + s[:, None] * u
+    idx, w, _ = tri.locate(q)              # (compiled) locate: the numpy version gets it for free
+    d2 = np.sum((tri.rel[idx] - m[:, None, :]) ** 2, axis=2)
+    w = w * d2 / dist[:, None] ** 2
+    flat = ds.images.reshape(len(ds.images), -1, 3)
+    pix = np.arange(flat.shape[1])
+    vals = sum(w[:, k:k + 1] * flat[idx[:, k], pix].view(np.float16).astype(np.float32) for k in range(3))
+    return vals.reshape(ds.height, ds.width, 3)
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--sizes", default="720x480,1920x1080")
+    ap.add_argument("--step", type=float, default=10.0)
+    args = ap.parse_args()
+    print(f"# relight speed ({machine()})")
+    print("| size | lights | method | ms/image (median +- half range) | images/s | roofline ms | x roofline |")
+    print("|---|---|---|---|---|---|---|")
+    for size in args.sizes.split(","):
+        w, h = map(int, size.split("x"))
+        ds = build(w, h, args.step)
+        c = ds.center
+        lights3 = [PointLight(c + 0.6 * d, 1.0) for d in angles_to_dirs(np.array([12.3, -33.1, 41.7]),
+                                                                        np.array([31.2, 22.4, 55.5]))]
+        near1 = [PointLight(c + 0.2 * angles_to_dirs(12.3, 47.2), 1.0)]
+        _ = ds.points, ds.triangulation
+        for nl, lights in ((1, lights3[:1]), (3, lights3)):
+            for method in ("nearest", "barycentric", "depth"):
+                ls = near1 if (method == "depth" and nl == 1) else lights
+                la = _light_arrays(ds, expand_lights(ds, ls), 3)
+                n_img = len(_fixed(ds, la, method)[0]) if method != "depth" else 3 * nl
+                src = np.ascontiguousarray(ds.images[:max(1, min(n_img, len(ds.images)))])
+                dst = np.empty_like(src)
+                out_src = np.empty((h, w, 3), np.float32)
+                out_dst = np.empty_like(out_src)
+
+                def copy():
+                    np.copyto(dst, src)
+                    np.copyto(out_dst, out_src)
+                t_roof, _ = timeit(copy)
+                t, spread = timeit(lambda: relight(ds, ls, method=method))
+                print(f"| {w}x{h} | {nl} | {method} | {1e3 * t:.2f} +- {1e3 * spread:.2f} | {1 / t:.1f} | "
+                      f"{1e3 * t_roof:.2f} | {t / t_roof:.2f} |", flush=True)
+        t_np, _ = timeit(lambda: numpy_depth(ds, near1[0]), repeat=3)
+        t_d, _ = timeit(lambda: relight(ds, near1, method="depth"))
+        a = numpy_depth(ds, near1[0])
+        b = relight(ds, near1, method="depth")
+        print(f"\n{w}x{h} depth, 1 near light: numpy fancy-indexing {1e3 * t_np:.1f} ms, compiled "
+              f"{1e3 * t_d:.2f} ms: {t_np / t_d:.1f}x faster (max abs difference {np.abs(a - b).max():.2e})\n",
+              flush=True)
+
+
+if __name__ == "__main__":
+    main()

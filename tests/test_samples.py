@@ -1,0 +1,78 @@
+"""The committed physically based sample (samples/statue, Mitsuba 3) against its truth renders."""
+
+import json
+
+import numpy as np
+import pytest
+from conftest import SAMPLE, gray_levels
+from tolerances import CAMERA_PX, SAMPLE_AREA, SAMPLE_BETWEEN, SAMPLE_DIRECTIONAL, SAMPLE_NEAR
+
+import vidcomp as vc
+
+
+@pytest.fixture(scope="module")
+def statue():
+    return vc.load_dataset(SAMPLE / "dataset")
+
+
+def _case(name):
+    return vc.load_lights(SAMPLE / "truth" / f"{name}.json"), vc.read_image(SAMPLE / "truth" / f"{name}.exr")
+
+
+@pytest.mark.parametrize("name", ["between_0", "between_1", "between_2", "several"])
+def test_between_samples(statue, name):
+    lights, truth = _case(name)
+    e = {m: gray_levels(vc.relight(statue, lights, method=m), truth, statue.mask) for m in SAMPLE_BETWEEN}
+    for m, bound in SAMPLE_BETWEEN.items():
+        assert e[m] < bound, (m, e)
+    assert e["barycentric"] < e["nearest"]
+
+
+@pytest.mark.parametrize("name", ["near_0", "near_1", "near_2"])
+def test_near_lights(statue, name):
+    lights, truth = _case(name)
+    e = {m: gray_levels(vc.relight(statue, lights, method=m), truth, statue.mask) for m in ("barycentric", "depth")}
+    assert e["depth"] < SAMPLE_NEAR
+    assert e["depth"] * 3 < e["barycentric"]
+
+
+def test_directional_and_area(statue):
+    lights, truth = _case("directional")
+    assert gray_levels(vc.relight(statue, lights, method="depth"), truth, statue.mask) < SAMPLE_DIRECTIONAL
+    lights, truth = _case("area")
+    assert gray_levels(vc.relight(statue, lights, method="depth"), truth, statue.mask) < SAMPLE_AREA
+
+
+def test_auto_reports_its_choice(statue):
+    lights, _ = _case("near_0")
+    _, info = vc.relight(statue, lights, return_info=True)
+    assert info.method == "depth" and any("auto chose 'depth'" in n for n in info.notes)
+
+
+def test_background_dataset_matches(statue):
+    bg = vc.load_dataset(statue.background)
+    assert bg.images.shape == statue.images.shape
+    assert np.abs(bg.positions - statue.positions).max() < 1e-3
+
+
+def test_renderer_camera_matches_K():
+    """Mitsuba's camera projects known 3-D points where the dataset's K says (OpenCV convention)."""
+    pytest.importorskip("mitsuba")
+    import sys
+    sys.path.insert(0, str(SAMPLE.parent))
+    import generate
+    import mitsuba as mi
+    doc = json.loads((SAMPLE / "dataset" / "dataset.json").read_text())
+    w, h = doc["width"], doc["height"]
+    fx, K = generate.camera(w, h)
+    for p in ([0.1, -0.05, 1.0], [-0.25, 0.15, 1.2], [0.0, 0.0, 0.8]):
+        scene = generate.base_scene(w, h, 64, with_object=False)
+        for k in ("floor", "wall"):
+            scene.pop(k)
+        scene["ball"] = {"type": "sphere", "center": p, "radius": 0.004,
+                         "emitter": {"type": "area", "radiance": {"type": "rgb", "value": 100.0}}}
+        img = np.array(mi.render(mi.load_dict(scene)))[..., 0]
+        v, u = np.mgrid[:h, :w]
+        got = np.array([(img * u).sum(), (img * v).sum()]) / img.sum()
+        want = (K @ np.array(p))[:2] / p[2]
+        assert np.linalg.norm(got - want) < CAMERA_PX
