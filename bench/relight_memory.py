@@ -14,7 +14,6 @@ the store's size and next to the same process's RSS before relighting
 import argparse
 import json
 import os
-import resource
 import subprocess
 import sys
 import time
@@ -83,15 +82,16 @@ def child(d: Path, method: str):
     t = time.perf_counter()
     img = vc.relight(ds, lights, method=method)
     dt = time.perf_counter() - t
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    # VmHWM, not ru_maxrss: Linux carries ru_maxrss over fork + exec from the parent
+    peak = _rss("VmHWM")
     print(json.dumps({"method": method, "rss_before_mb": before, "peak_mb": peak, "seconds": dt,
                       "finite": bool(np.isfinite(img).all())}))
 
 
-def _rss():
+def _rss(key="VmRSS"):
     with open("/proc/self/status") as f:
         for line in f:
-            if line.startswith("VmRSS"):
+            if line.startswith(key):
                 return int(line.split()[1]) / 1024
     return float("nan")
 

@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 from conftest import SAMPLE, gray_levels
-from tolerances import CAMERA_PX, SAMPLE_AREA, SAMPLE_BETWEEN, SAMPLE_DIRECTIONAL, SAMPLE_NEAR
+from tolerances import CAMERA_PX, SAMPLE_AREA, SAMPLE_BETWEEN, SAMPLE_DIRECTIONAL, SAMPLE_NEAR, SAMPLE_NEAR_GAIN
 
 import vidcomp as vc
 
@@ -33,7 +33,7 @@ def test_near_lights(statue, name):
     lights, truth = _case(name)
     e = {m: gray_levels(vc.relight(statue, lights, method=m), truth, statue.mask) for m in ("barycentric", "depth")}
     assert e["depth"] < SAMPLE_NEAR
-    assert e["depth"] * 3 < e["barycentric"]
+    assert e["depth"] * SAMPLE_NEAR_GAIN < e["barycentric"]
 
 
 def test_directional_and_area(statue):

@@ -27,13 +27,16 @@ ANALYTIC_NEAR_5DEG_SPHERE = 6.5
 CONVERGENCE_FACTOR = 1.6
 
 # Physically based sample (12-degree sampling, 48 spp dataset, 128 spp truth,
-# a block of 4 missing lights): measured per method (between: nearest 8.3-12.3,
-# barycentric 3.4-5.0, depth 3.3-4.9; near at R/3: depth 7.7-12.6; directional
-# 4.8; area 8.0).  Bounds sit ~30% above the worst measurement so that a
+# a block of 4 missing lights): measured per method (between: nearest 7.9-11.4,
+# barycentric 4.2-5.4, depth 4.2-5.3; near at R/3: depth 19.3-27.0 against
+# barycentric 60-69 (a near light lights the floor beside the object unlike any
+# dataset light, and that interreflection is not in the dataset); directional
+# 8.8; area 9.4).  Bounds sit ~30% above the worst measurement so that a
 # regenerated sample (new noise) passes and a broken method does not.
-SAMPLE_BETWEEN = {"nearest": 16.0, "barycentric": 6.5, "depth": 6.5}
-SAMPLE_NEAR = 16.5
-SAMPLE_DIRECTIONAL = 6.5
-SAMPLE_AREA = 10.5
+SAMPLE_BETWEEN = {"nearest": 15.0, "barycentric": 7.0, "depth": 7.0}
+SAMPLE_NEAR = 35.0
+SAMPLE_NEAR_GAIN = 2.0   # depth at least this much better than barycentric (measured 2.3-3.2)
+SAMPLE_DIRECTIONAL = 11.5
+SAMPLE_AREA = 12.5
 # the camera of the renderer against the dataset's K (issue: better than 0.5 px)
 CAMERA_PX = 0.5

@@ -198,12 +198,12 @@ def _dist2(rel, i, m0, m1, m2):
 
 
 @nb.njit(parallel=True, cache=True)
-def _depth_kernel(pts, step, center, radius, dmin, kinds, lvec, lnrm, lrd, inten, fb_idx, fb_w,
+def _depth_kernel(pts, step, y0, y1, center, radius, dmin, kinds, lvec, lnrm, lrd, inten, fb_idx, fb_w,
                   minv, nbr, tris, dirs, rel, normal, offset, seed, cube_n, stack, table, out, flags):
     ho, wo, cout = out.shape
     cin = stack.shape[3]
     nl = kinds.shape[0]
-    for yo in nb.prange(ho):
+    for yo in nb.prange(y0, y1):
         y = yo * step
         for xo in range(wo):
             x = xo * step
@@ -257,8 +257,36 @@ def depth_relight(stack, pts, tri, lights, *, step=1, dmin):
     cout = lights["inten"].shape[1]
     out = np.empty((ho, wo, cout), np.float32)
     flags = np.zeros((ho, wo), np.uint8)
-    _depth_kernel(pts, step, tri.center, tri.radius, float(dmin), lights["kinds"], lights["vec"],
-                  lights["nrm"], lights["rd"], lights["inten"], lights["fb_idx"], lights["fb_w"],
-                  tri.minv, tri.nbr, tri.tris, tri.dirs, tri.rel, tri.normal, tri.offset, tri.seed,
-                  tri.cube_n, stack, _table(stack), out, flags)
+    for y0, y1, release in _bands(stack, ho, step):
+        _depth_kernel(pts, step, y0, y1, tri.center, tri.radius, float(dmin), lights["kinds"],
+                      lights["vec"], lights["nrm"], lights["rd"], lights["inten"], lights["fb_idx"],
+                      lights["fb_w"], tri.minv, tri.nbr, tri.tris, tri.dirs, tri.rel, tri.normal, tri.offset,
+                      tri.seed, tri.cube_n, stack, _table(stack), out, flags)
+        release()
     return out, flags
+
+
+# A memory-mapped store is relit in bands of rows, and the band's pages are
+# released after it (madvise DONTNEED: they stay in the page cache, not in this
+# process): each pixel reads its own row of three images, so a band touches
+# about (images in use) x (rows) pages, and a near light over a densely sampled
+# dataset uses most images.  The band keeps that near this many bytes (the
+# kernel maps up to 16 pages around each fault, so the resident figure is a
+# few times larger: see bench/relight_memory.md).
+BAND_BYTES = 32 * 2 ** 20
+
+
+def _bands(stack, ho, step):
+    mm = getattr(stack, "_mmap", None)
+    if mm is None or not hasattr(mm, "madvise"):
+        yield 0, ho, lambda: None
+        return
+    import mmap
+    n, h, w, c = stack.shape
+    row_pages = -(-(w * c * stack.itemsize) // mmap.PAGESIZE) + 1
+    rows = max(1, BAND_BYTES // (n * row_pages * mmap.PAGESIZE))
+
+    def release():
+        mm.madvise(mmap.MADV_DONTNEED)
+    for y0 in range(0, ho, rows):
+        yield y0, min(ho, y0 + rows), release
