@@ -273,6 +273,6 @@ def _choose(dataset, la, tolerance, info):
             break
     msg = (f"auto chose '{chosen}' (tolerance {tolerance:g} gray levels; measured against {reference}: "
            + ", ".join(f"{k} {v:.2f}" for k, v in info.auto_errors.items()) + ")")
-    log.info(msg)
+    log.debug(msg)  # the caller reports info.notes (the CLI prints them)
     info.notes.append(msg)
     return chosen
