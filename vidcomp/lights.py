@@ -7,7 +7,6 @@ a dataset light's position reproduces that dataset image.
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -175,14 +174,8 @@ def parse_lights(entries, where: str = "lights", base_dir: Path | None = None) -
 def load_lights(path) -> list:
     """Read a lighting file (spec 3.1)."""
     path = Path(path)
-    try:
-        doc = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise InputError(path, "no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(path, f"cannot read ({exc.__class__.__name__})") from None
-    except json.JSONDecodeError as exc:
-        raise InputError(path, f"not valid JSON (line {exc.lineno}: {exc.msg})") from None
+    from .io.jsonfile import read_json
+    doc = read_json(path)
     if not isinstance(doc, dict) or "lights" not in doc:
         raise InputError(path, "expected an object with a 'lights' list")
     return parse_lights(doc["lights"], str(path), path.parent)

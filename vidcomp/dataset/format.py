@@ -6,7 +6,6 @@ distinct, paths stay inside the directory, images are linear float.
 
 from __future__ import annotations
 
-import json
 import logging
 import math
 import os
@@ -18,6 +17,7 @@ import numpy as np
 
 from ..colour import to_linear, validate_transfer
 from ..errors import InputError
+from ..io.jsonfile import read_json
 
 __all__ = ["Dataset", "load_dataset", "fit_sphere", "DATASET_FORMAT", "DUPLICATE_TOLERANCE_M"]
 
@@ -171,14 +171,7 @@ def load_dataset(path, *, images: bool = True, use_pack: bool = True) -> Dataset
     jpath = root / "dataset.json"
     if not root.is_dir():
         raise InputError(root, "no such dataset directory")
-    try:
-        doc = json.loads(jpath.read_text())
-    except FileNotFoundError:
-        raise InputError(jpath, "no such file (a dataset directory holds dataset.json)") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(jpath, f"cannot read ({exc.__class__.__name__})") from None
-    except json.JSONDecodeError as exc:
-        raise InputError(jpath, f"not valid JSON (line {exc.lineno}: {exc.msg})") from None
+    doc = read_json(jpath, missing="no such file (a dataset directory holds dataset.json)")
     w = str(jpath)
     if not isinstance(doc, dict):
         raise InputError(w, "must be a JSON object")

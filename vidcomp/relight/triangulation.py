@@ -272,6 +272,16 @@ def _cell_index_many(d, n):
 
 
 @nb.njit(cache=True, inline="always")
+def _weakest(w0, w1, w2):
+    """Slot of the most negative weight: the edge a walk leaves through."""
+    if w1 < w0 and w1 <= w2:
+        return 1
+    if w2 < w0 and w2 < w1:
+        return 2
+    return 0
+
+
+@nb.njit(cache=True, inline="always")
 def _project_edge(q0, q1, q2, a0, a1, a2, b0, b1, b2):
     """Closest point of the great-circle arc a-b to q: coefficients (s, t) of a and b."""
     aa = a0 * a0 + a1 * a1 + a2 * a2
@@ -315,21 +325,13 @@ def locate(q0, q1, q2, minv, nbr, tris, dirs, seed, cube_n):
             s = w0 + w1 + w2
             return t, w0 / s, w1 / s, w2 / s, 0
         # leave through the edge opposite the most negative weight
-        slot = 0
-        if w1 < w0 and w1 <= w2:
-            slot = 1
-        elif w2 < w0 and w2 < w1:
-            slot = 2
+        slot = _weakest(w0, w1, w2)
         nxt = nbr[t, slot]
         if nxt < 0:
             return _project_out(t, slot, q0, q1, q2, minv, tris, dirs)
         t = nxt
     # no convergence (degenerate walk): project onto the last triangle's weakest edge
-    slot = 0
-    if w1 < w0 and w1 <= w2:
-        slot = 1
-    elif w2 < w0 and w2 < w1:
-        slot = 2
+    slot = _weakest(w0, w1, w2)
     return _project_out(t, slot, q0, q1, q2, minv, tris, dirs)
 
 
@@ -404,11 +406,7 @@ def locate_ray(m0, m1, m2, u0, u1, u2, q0, q1, q2, minv, nbr, tris, dirs, normal
             w2 = max(w2, 0.0)
             tot = w0 + w1 + w2
             return t, w0 / tot, w1 / tot, w2 / tot, 0
-        slot = 0
-        if w1 < w0 and w1 <= w2:
-            slot = 1
-        elif w2 < w0 and w2 < w1:
-            slot = 2
+        slot = _weakest(w0, w1, w2)
         nxt = nbr[t, slot]
         if nxt < 0:
             return _project_out(t, slot, q0, q1, q2, minv, tris, dirs)
