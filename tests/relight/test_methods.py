@@ -65,11 +65,14 @@ def test_directional_is_point_at_infinity(phong_scene, phong5):
     far = 1e4
     light_p = PointLight(phong5.center + far * d, (far / phong5.radius) ** 2)
     for m in METHODS:
-        a = relight(phong5, [DirectionalLight(d, 1.0)], method=m)
+        a, info = relight(phong5, [DirectionalLight(d, 1.0)], method=m, return_info=True)
         b = relight(phong5, [light_p], method=m)
         # at 1e4 m the rays from points 0.15 m apart differ by 1.5e-5 rad: a shadow edge
-        # interpolated over a 5-degree triangle moves by up to ~1e-3 of the image's range
-        assert np.allclose(a, b, rtol=1e-3, atol=1e-3 * a.max())
+        # interpolated over a 5-degree triangle moves by up to ~1e-3 of the image's range.
+        # Rays leaving the sampled region are projected onto the boundary edge their walk
+        # leaves by, which can switch at a corner of the region: those pixels are excluded.
+        ok = np.ones(a.shape[:2], bool) if info.flags is None else (info.flags & OUTSIDE) == 0
+        assert np.allclose(a[ok], b[ok], rtol=1e-3, atol=1e-3 * a.max())
     truth = phong_scene.render([DirectionalLight(d, 1.0)])
     assert gray_levels(relight(phong5, [DirectionalLight(d, 1.0)], method="depth"), truth,
                        phong5.mask) < ANALYTIC_BETWEEN_5DEG

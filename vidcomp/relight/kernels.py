@@ -122,17 +122,18 @@ def superpose(stack, idx, coef, out=None):
     return out
 
 
-@nb.njit
-def depth_sample(m0, m1, m2, kind, l0, l1, l2, n0, n1, n2, rd, radius, dmin,
+@nb.njit(inline="always", error_model="numpy")
+def depth_sample(m0, m1, m2, kind, l0, l1, l2, n0, n1, n2, rd, radius, dmin, t0,
                  minv, nbr, tris, dirs, rel, normal, offset, seed, cube_n):
     """Depth-method weights of one light at one surface point.
 
     ``m`` is the surface point relative to the sphere centre; ``l`` the light
     position relative to it (kind 0) or its unit direction (kind 1); ``n`` the
     emission normal (zero: isotropic); ``rd`` for directional lights the
-    distance from the centre to the light surface along ``l``.
+    distance from the centre to the light surface along ``l``; ``t0`` a
+    triangle to start the walk from (the previous pixel's) or -1.
 
-    Returns ``(i0, i1, i2, w0, w1, w2, flag)``: the corners of the triangle
+    Returns ``(t, i0, i1, i2, w0, w1, w2, flag)``: the triangle, the corners of the triangle
     the ray from P through the light meets, and their barycentric weights at
     the meeting point L_s, each already multiplied by its own inverse-square
     factor ``|P - L_i|^2 / |P - L|^2`` (directional: ``/ rd^2``) and by the
@@ -175,17 +176,17 @@ def depth_sample(m0, m1, m2, kind, l0, l1, l2, n0, n1, n2, rd, radius, dmin,
     c = m0 * m0 + m1 * m1 + m2 * m2 - radius * radius
     disc = b * b - c
     if disc < 0.0:
-        return -1, -1, -1, 0.0, 0.0, 0.0, flag | MISSED
+        return -1, -1, -1, -1, 0.0, 0.0, 0.0, flag | MISSED
     s = -b + math.sqrt(disc)
     if s <= 0.0:
-        return -1, -1, -1, 0.0, 0.0, 0.0, flag | MISSED
+        return -1, -1, -1, -1, 0.0, 0.0, 0.0, flag | MISSED
     q0, q1, q2 = m0 + s * u0, m1 + s * u1, m2 + s * u2
-    t, w0, w1, w2, f = locate_ray(m0, m1, m2, u0, u1, u2, q0, q1, q2, minv, nbr, tris, dirs, normal, offset,
-                                  seed, cube_n)
+    t, w0, w1, w2, f = locate_ray(m0, m1, m2, u0, u1, u2, q0, q1, q2, t0, minv, nbr, tris, dirs, normal,
+                                  offset, seed, cube_n)
     i0, i1, i2 = tris[t, 0], tris[t, 1], tris[t, 2]
     flag |= f
     k = emit / denom
-    return (i0, i1, i2, w0 * k * _dist2(rel, i0, m0, m1, m2), w1 * k * _dist2(rel, i1, m0, m1, m2),
+    return (t, i0, i1, i2, w0 * k * _dist2(rel, i0, m0, m1, m2), w1 * k * _dist2(rel, i1, m0, m1, m2),
             w2 * k * _dist2(rel, i2, m0, m1, m2), flag)
 
 
@@ -197,7 +198,7 @@ def _dist2(rel, i, m0, m1, m2):
     return e0 * e0 + e1 * e1 + e2 * e2
 
 
-@nb.njit(parallel=True, cache=True)
+@nb.njit(parallel=True, cache=True, error_model="numpy")
 def _depth_kernel(pts, step, y0, y1, center, radius, dmin, kinds, lvec, lnrm, lrd, inten, fb_idx, fb_w,
                   minv, nbr, tris, dirs, rel, normal, offset, seed, cube_n, stack, table, out, flags):
     ho, wo, cout = out.shape
@@ -205,6 +206,7 @@ def _depth_kernel(pts, step, y0, y1, center, radius, dmin, kinds, lvec, lnrm, lr
     nl = kinds.shape[0]
     for yo in nb.prange(y0, y1):
         y = yo * step
+        tprev = np.full(nl, -1, np.int64)  # each light's triangle at the previous pixel: walks start there
         for xo in range(wo):
             x = xo * step
             p0 = pts[y, x, 0]
@@ -218,10 +220,11 @@ def _depth_kernel(pts, step, y0, y1, center, radius, dmin, kinds, lvec, lnrm, lr
             for li in range(nl):
                 i0 = -1
                 if valid:
-                    i0, i1, i2, w0, w1, w2, f = depth_sample(
+                    t, i0, i1, i2, w0, w1, w2, f = depth_sample(
                         m0, m1, m2, kinds[li], lvec[li, 0], lvec[li, 1], lvec[li, 2],
-                        lnrm[li, 0], lnrm[li, 1], lnrm[li, 2], lrd[li], radius, dmin,
+                        lnrm[li, 0], lnrm[li, 1], lnrm[li, 2], lrd[li], radius, dmin, tprev[li],
                         minv, nbr, tris, dirs, rel, normal, offset, seed, cube_n)
+                    tprev[li] = t
                     fl |= f
                 else:
                     fl |= NO_DEPTH

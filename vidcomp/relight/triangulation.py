@@ -379,28 +379,41 @@ def _locate_many(q, minv, nbr, tris, dirs, seed, cube_n):
     return idx, w, flags
 
 
-@nb.njit(cache=True)
-def locate_ray(m0, m1, m2, u0, u1, u2, q0, q1, q2, minv, nbr, tris, dirs, normal, offset, seed, cube_n):
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def locate_ray(m0, m1, m2, u0, u1, u2, q0, q1, q2, t0, minv, nbr, tris, dirs, normal, offset, seed, cube_n):
     """Where the ray ``m + s u`` (m relative to the centre, s > 0) meets the flat triangulated surface.
 
-    ``q`` is where the ray meets the sphere (it seeds the walk and is projected
-    when the ray leaves the sampled region).  Walking over the flat facets
-    themselves keeps the weights continuous across every edge (neighbouring
-    facets share their edges), which locating by the sphere point would not.
+    ``q`` is where the ray meets the sphere: it seeds the walk (unless ``t0``,
+    a triangle to start from, e.g. the previous pixel's, is >= 0) and is
+    projected when the ray leaves the sampled region.  Walking over the flat
+    facets themselves keeps the weights continuous across every edge
+    (neighbouring facets share their edges), which locating by the sphere
+    point would not.
+
+    The inside test needs no division: with ``nu = n.u > 0`` and
+    ``k = offset - n.m``, the hit is ``m + (k / nu) u``, so its barycentric
+    coordinates times ``nu`` are ``M^-1 (nu m + k u)``; one division
+    normalises them at the end.
 
     Returns ``(t, w0, w1, w2, flag)`` as :func:`locate`.
     """
-    t = seed[_cell_index(q0, q1, q2, cube_n)]
-    for _ in range(4 * tris.shape[0] + 8 if tris.shape[0] < 64 else 256):
+    t = t0
+    from_seed = t0 < 0
+    budget = 6  # steps allowed from t0 before restarting from the cube-map seed
+    if from_seed:
+        t = seed[_cell_index(q0, q1, q2, cube_n)]
+        budget = 256
+    for _ in range(256 + 6):
         nu = normal[t, 0] * u0 + normal[t, 1] * u1 + normal[t, 2] * u2
-        if nu <= 1e-9:
-            break  # ray (nearly) parallel to this facet: decide on the sphere point instead
-        s = (offset[t] - (normal[t, 0] * m0 + normal[t, 1] * m1 + normal[t, 2] * m2)) / nu
-        h0, h1, h2 = m0 + s * u0, m1 + s * u1, m2 + s * u2
+        k = offset[t] - (normal[t, 0] * m0 + normal[t, 1] * m1 + normal[t, 2] * m2)
+        if nu <= 1e-9 or k <= 0.0:
+            break  # ray (nearly) parallel to this facet or starting beyond it: decide on the sphere point
+        h0, h1, h2 = nu * m0 + k * u0, nu * m1 + k * u1, nu * m2 + k * u2
         w0 = minv[t, 0, 0] * h0 + minv[t, 0, 1] * h1 + minv[t, 0, 2] * h2
         w1 = minv[t, 1, 0] * h0 + minv[t, 1, 1] * h1 + minv[t, 1, 2] * h2
         w2 = minv[t, 2, 0] * h0 + minv[t, 2, 1] * h1 + minv[t, 2, 2] * h2
-        if w0 >= -1e-12 and w1 >= -1e-12 and w2 >= -1e-12 and s > 0.0:
+        tol = -1e-12 * (abs(w0) + abs(w1) + abs(w2))
+        if w0 >= tol and w1 >= tol and w2 >= tol:
             w0 = max(w0, 0.0)
             w1 = max(w1, 0.0)
             w2 = max(w2, 0.0)
@@ -409,6 +422,15 @@ def locate_ray(m0, m1, m2, u0, u1, u2, q0, q1, q2, minv, nbr, tris, dirs, normal
         slot = _weakest(w0, w1, w2)
         nxt = nbr[t, slot]
         if nxt < 0:
-            return _project_out(t, slot, q0, q1, q2, minv, tris, dirs)
+            if from_seed:  # projected from the seed's walk, so the result does not depend on t0
+                return _project_out(t, slot, q0, q1, q2, minv, tris, dirs)
+            nxt, budget = -1, 1
         t = nxt
+        budget -= 1
+        if budget == 0:
+            if from_seed:
+                break
+            t = seed[_cell_index(q0, q1, q2, cube_n)]
+            from_seed = True
+            budget = 256
     return locate(q0, q1, q2, minv, nbr, tris, dirs, seed, cube_n)
