@@ -133,11 +133,11 @@ def render(scene_dict, lights, seed=0):
     return np.array(mi.render(scene, seed=seed), dtype=np.float32)
 
 
-def geometry(width, height):
+def geometry(width, height, with_object=True):
     """z-depth (NaN: nothing) and object mask from ray casts through pixel centres."""
     mi = _mi()
     _, K = camera(width, height)
-    with_obj = mi.load_dict(base_scene(width, height, 1))
+    with_obj = mi.load_dict(base_scene(width, height, 1, with_object=with_object))
     kinv = np.linalg.inv(K)
     depth = np.full((height, width), np.nan, np.float32)
     mask = np.zeros((height, width), bool)
@@ -209,6 +209,44 @@ def write_dataset(root, width, height, positions, images_fn, *, depth=None, mask
     (root / "dataset.json").write_text(json.dumps(doc, indent=1))
 
 
+def video_lights(n):
+    """Per-frame lights of the sample video: a key light sweeping across the front, a fixed fill light.
+
+    Frames 0-3 share their lights (the pipeline must not recompute them).
+    """
+    frames = []
+    for i in range(n):
+        k = max(0, i - 3) / max(1, n - 4)
+        az, el = -50.0 + 100.0 * k, 35.0 + 20.0 * math.sin(math.pi * k)
+        key = {"type": "point", "position": (CENTER + RADIUS * angles_to_dirs(az, el)).round(5).tolist(),
+               "intensity": 1.0}
+        fill = {"type": "point", "position": (CENTER + RADIUS * angles_to_dirs(40.0, 70.0)).round(5).tolist(),
+                "intensity": [0.15, 0.17, 0.2]}
+        frames.append([key, fill])
+    return frames
+
+
+def write_video(root, w, h, n, spp):
+    """The scene without the object under moving lights (the "video", 8-bit sRGB PNG frames, as a
+    camera records it), the same frames with the object (the truth) and the lights per frame."""
+    from vidcomp.composite import encode_u8
+    (root / "frames").mkdir(parents=True, exist_ok=True)
+    (root / "truth").mkdir(exist_ok=True)
+    bg = base_scene(w, h, spp, with_object=False)
+    obj = base_scene(w, h, spp)
+    lights = video_lights(n)
+    with open(root / "lights.jsonl", "w") as f:
+        for i, ls in enumerate(lights):
+            f.write(json.dumps({"frame": i, "lights": ls}) + "\n")
+    for i, ls in enumerate(lights):
+        for sub, scene in (("frames", bg), ("truth", obj)):
+            img = encode_u8(render(scene, ls, seed=1000 + i), "srgb")
+            write_image(root / sub / f"{i:04d}.png", img.astype(np.float32) / 255.0, pixel_format="uint8",
+                        transfer="linear")
+        print(f"\rvideo: {i + 1}/{n}", end="", flush=True, file=sys.stderr)
+    print(file=sys.stderr)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("-o", "--output", default=str(HERE / "statue"))
@@ -217,6 +255,7 @@ def main(argv=None):
     ap.add_argument("--height", type=int, default=96)
     ap.add_argument("--spp", type=int, default=48, help="samples per pixel, dataset images")
     ap.add_argument("--truth-spp", type=int, default=128, help="samples per pixel, ground truth")
+    ap.add_argument("--video-frames", type=int, default=24, help="frames of the compositing video (0: none)")
     args = ap.parse_args(argv)
     out = Path(args.output)
     if out.exists():
@@ -232,14 +271,17 @@ def main(argv=None):
 
     write_dataset(out / "dataset", w, h, positions, lambda p, i: render(obj, [unit(p)], seed=i),
                   depth=depth, mask=mask, background="../background")
-    write_dataset(out / "background", w, h, positions, lambda p, i: render(bg, [unit(p)], seed=i))
+    write_dataset(out / "background", w, h, positions, lambda p, i: render(bg, [unit(p)], seed=i),
+                  depth=geometry(w, h, with_object=False)[0])
     (out / "truth").mkdir()
     truth_scene = base_scene(w, h, args.truth_spp)
     for name, lights in novel_lights(args.step).items():
         (out / "truth" / f"{name}.json").write_text(json.dumps({"lights": lights}, indent=1))
         write_image(out / "truth" / f"{name}.exr", render(truth_scene, lights, seed=12345))
         print("truth", name)
-    meta = {"generator": "samples/generate.py", "step_deg": args.step, "spp": args.spp,
+    if args.video_frames:
+        write_video(out / "video", w, h, args.video_frames, args.truth_spp)
+    meta = {"generator": "samples/generate.py", "video_frames": args.video_frames, "step_deg": args.step, "spp": args.spp,
             "truth_spp": args.truth_spp, "unit_intensity": UNIT_INTENSITY, "hole_deg": HOLE}
     (out / "sample.json").write_text(json.dumps(meta, indent=1))
 

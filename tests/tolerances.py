@@ -40,3 +40,12 @@ SAMPLE_DIRECTIONAL = 11.5
 SAMPLE_AREA = 12.5
 # the camera of the renderer against the dataset's K (issue: better than 0.5 px)
 CAMERA_PX = 0.5
+
+# Golden composite frames (8-bit levels): the pipeline is deterministic, so
+# differences come only from float summation order across numba/numpy builds
+# (a level at a rounding boundary): threshold 1, 0.1% may exceed it, none by
+# more than 3.
+GOLDEN = {"threshold": 1, "fail_fraction": 0.001, "hard": 3,
+          # composite against Mitsuba's render of the scene with the object, barycentric,
+          # 12-degree sample (measured: see the session note), mean 8-bit levels
+          "truth_object": 12.0, "truth_active": 6.0}

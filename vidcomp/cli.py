@@ -11,6 +11,8 @@ import logging
 import sys
 import time
 
+import numpy as np
+
 from .errors import InputError
 
 __all__ = ["main"]
@@ -54,6 +56,42 @@ def _build_parser():
                         ".png/.jpg (8-bit sRGB), .tif (linear 32-bit float), .hdr")
     r.set_defaults(func=_cmd_relight)
 
+    c = sub.add_parser("composite", help="composite the relit object, its shadows and interreflections into a video",
+                       description="Frame by frame: relight the object and background datasets under each frame's "
+                                   "lights, take P = I_obj / I_bg (regularised), and composite in linear light: "
+                                   "object pixels take the relit object, active-region pixels the frame times P, "
+                                   "all other pixels are left unchanged.")
+    c.add_argument("--dataset", required=True, metavar="DATASET", help="object dataset (with 'background')")
+    c.add_argument("--video", required=True, metavar="VIDEO",
+                   help="video file, image sequence (frames/%%04d.png), capture device (/dev/video0 or an index) "
+                        "or stream (rtsp://, udp://, pipe: or - for standard input)")
+    src = c.add_mutually_exclusive_group(required=True)
+    src.add_argument("--lights", metavar="LIGHTS.jsonl", help="lights per frame (spec 3.2)")
+    src.add_argument("--probe", metavar="PROBE", help="fisheye radiance-map video (needs --calib)")
+    c.add_argument("--calib", metavar="LENS.yaml", help="lens calibration of the probe")
+    c.add_argument("--active-region", metavar="MASK", help="image: nonzero where the object may change the scene "
+                                                           "(default: computed from the two datasets)")
+    c.add_argument("--method", default="auto", choices=METHODS, help="relighting method (default auto)")
+    c.add_argument("--tolerance", type=float, default=AUTO_TOLERANCE, metavar="LEVELS", help="auto's tolerance")
+    c.add_argument("--video-color", default="srgb", choices=("srgb", "linear"),
+                   help="transfer function of the video's values (default srgb); the output is encoded the same way")
+    c.add_argument("--offset", type=int, default=0, metavar="N", help="video frame i uses the lights of frame i+N")
+    c.add_argument("--crf", type=int, default=18, help="H.264 quality for video outputs (0-51, lower is better)")
+    c.add_argument("--exr-layers", metavar="PATTERN",
+                   help="also write a multi-layer EXR per frame (e.g. layers/%%04d.exr): RGBA composite, "
+                        "object.RGB, P.RGB, active.Y")
+    c.add_argument("--resume", action="store_true", help="image-sequence output: continue after the last frame written")
+    c.add_argument("--no-progress", action="store_true", help="no progress bar")
+    c.add_argument("-o", "--output", required=True, metavar="OUT", help="video file (.mp4, .mkv, .mov) or image "
+                                                                          "pattern (out/%%04d.png)")
+    c.set_defaults(func=_cmd_composite)
+
+    d = sub.add_parser("demo", help="composite the shipped sample (samples/statue) into demo.mp4",
+                       description="vidcomp composite on the shipped sample scene, with no other arguments.")
+    d.add_argument("-o", "--output", default="demo.mp4", metavar="OUT", help="default demo.mp4")
+    d.add_argument("--method", default="auto", choices=METHODS)
+    d.set_defaults(func=_cmd_demo)
+
     k = sub.add_parser("pack", help="write a memory-mapped store for fast, low-memory relighting",
                        description="Write DATASET/vidcomp.pack/: the images as one light-major float16 "
                                    "(float32 for HDR beyond 65504) array that relighting memory-maps, "
@@ -69,7 +107,6 @@ def _version():
 
 
 def _cmd_relight(args):
-    import numpy as np
     from .dataset import load_dataset
     from .io import write_image
     from .io.images import WRITE_FORMATS
@@ -98,6 +135,74 @@ def _cmd_relight(args):
     log.info("%s: %dx%d, method %s, %d lights; load %.2f s, relight %.3f s", out, ds.width, ds.height,
              info.method, len(info.light_outside), t1 - t0, t2 - t1)
     return 0
+
+
+def _cmd_composite(args):
+    from pathlib import Path
+    from .dataset import load_dataset
+    from .io.images import read_image
+    from .io.video import is_pattern, open_sink, open_source
+    from .lights import load_lights_jsonl
+    from .pipeline import Compositor, composite_video
+    if args.probe is not None:
+        raise InputError(args.probe, "light detection from a probe video is not in this version; "
+                                     "give --lights LIGHTS.jsonl")
+    if args.resume and not is_pattern(args.output):
+        raise InputError(args.output, "--resume needs an image-sequence output (out/%04d.png)")
+    frames_lights = load_lights_jsonl(args.lights)
+    ds = load_dataset(args.dataset)
+    if ds.background is None:
+        raise InputError(Path(args.dataset) / "dataset.json", "has no 'background' dataset: compositing needs one")
+    bg = load_dataset(ds.background)
+    if bg.images.shape[1:3] != ds.images.shape[1:3] or len(bg.positions) != len(ds.positions) or \
+            np.abs(bg.positions - ds.positions).max() > 1e-3:
+        raise InputError(ds.background / "dataset.json", "background lights differ from the object dataset's "
+                                                         "(same positions within 1 mm and same size needed)")
+    active = None
+    if args.active_region:
+        a = read_image(args.active_region, raw=True)
+        if a.shape[:2] != (ds.height, ds.width):
+            raise InputError(args.active_region, f"is {a.shape[1]}x{a.shape[0]}, the dataset is {ds.width}x{ds.height}")
+        active = a.max(axis=2) > 0
+    source = open_source(args.video)
+    if (source.width, source.height) != (ds.width, ds.height):
+        source.close()
+        raise InputError(args.video, f"video is {source.width}x{source.height}, the dataset is {ds.width}x{ds.height}")
+    if source.frames is not None and source.frames != len(frames_lights) - args.offset:
+        log.warning("%s has %d frames, %s lights %d (offset %d): compositing the frames both cover",
+                    args.video, source.frames, args.lights, len(frames_lights), args.offset)
+    start = 0
+    if args.resume:
+        while Path(args.output % start).is_file():
+            start += 1
+        log.info("resuming at frame %d", start)
+    comp = Compositor(ds, bg, active=active, method=args.method, tolerance=args.tolerance)
+    sink = open_sink(args.output, ds.width, ds.height, source.fps, crf=args.crf, start=start)
+    stats = composite_video(comp, source, frames_lights, sink, offset=args.offset, transfer=args.video_color,
+                            progress=not args.no_progress and not args.quiet, layers_pattern=args.exr_layers,
+                            start=start)
+    for note in stats.notes + comp.notes:
+        log.warning("%s", note)
+    fps = stats.frames / stats.seconds if stats.seconds > 0 else float("inf")
+    log.info("%s: %d frames in %.2f s (%.1f frames/s), lights changed %d times, method %s%s", args.output,
+             stats.frames, stats.seconds, fps, stats.recomputed, comp.last_method,
+             f", {stats.dropped} frames dropped (processing slower than capture)" if stats.dropped else "")
+    if stats.interrupted:
+        log.warning("interrupted: %s holds the %d frames done", args.output, stats.frames)
+        return 130
+    return 0
+
+
+def _cmd_demo(args):
+    from pathlib import Path
+    sample = Path(__file__).resolve().parent.parent / "samples" / "statue"
+    if not (sample / "dataset" / "dataset.json").is_file():
+        raise InputError(sample, "the shipped sample is not here (vidcomp demo runs from a source checkout)")
+    argv = ["composite", "--dataset", str(sample / "dataset"), "--video", str(sample / "video" / "frames" / "%04d.png"),
+            "--lights", str(sample / "video" / "lights.jsonl"), "--method", args.method, "-o", args.output]
+    ns = _build_parser().parse_args(argv)
+    ns.quiet, ns.debug = args.quiet, args.debug
+    return _cmd_composite(ns)
 
 
 def _cmd_pack(args):

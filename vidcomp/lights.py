@@ -180,3 +180,33 @@ def load_lights(path) -> list:
         raise InputError(path, "expected an object with a 'lights' list")
     return parse_lights(doc["lights"], str(path), path.parent)
 
+
+
+def load_lights_jsonl(path) -> list:
+    """Lights per frame (spec 3.2): a list, one list of lights per frame, in frame order."""
+    path = Path(path)
+    import json
+    try:
+        lines = path.read_text().splitlines()
+    except FileNotFoundError:
+        raise InputError(path, "no such file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(path, f"cannot read ({exc.__class__.__name__})") from None
+    frames = []
+    for n, line in enumerate(lines, 1):
+        if not line.strip():
+            continue
+        where = f"{path}: line {n}"
+        try:
+            doc = json.loads(line)
+        except json.JSONDecodeError as exc:
+            raise InputError(where, f"not valid JSON ({exc.msg})") from None
+        if not isinstance(doc, dict) or not isinstance(doc.get("lights"), list):
+            raise InputError(where, "expected {\"frame\": N, \"lights\": [...]}")
+        frame = doc.get("frame", len(frames))
+        if frame != len(frames):
+            raise InputError(where, f"frame {frame!r} out of order (expected {len(frames)})")
+        frames.append(parse_lights(doc["lights"], where, path.parent))
+    if not frames:
+        raise InputError(path, "holds no frames")
+    return frames

@@ -1,0 +1,164 @@
+"""The compositing pipeline on the shipped sample: golden frames, ground truth, video I/O, streaming."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import SAMPLE
+from tolerances import GOLDEN
+
+import vidcomp as vc
+from vidcomp.cli import main
+from vidcomp.io.video import open_source
+from vidcomp.lights import load_lights_jsonl
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE / "golden"))
+import regenerate  # noqa: E402
+
+FRAMES = str(SAMPLE / "video" / "frames" / "%04d.png")
+LIGHTS = str(SAMPLE / "video" / "lights.jsonl")
+
+
+def _read_u8(path):
+    return np.rint(vc.read_image(path, raw=True)[..., :3] * 255).astype(np.uint8)
+
+
+def _compare(img, ref, where=None):
+    """OpenImageIO-style: per-pixel threshold, allowed failing fraction, hard limit (8-bit levels)."""
+    d = np.abs(img.astype(int) - ref.astype(int)).max(axis=2)
+    if where is not None:
+        d = d[where]
+    return d.max(), np.mean(d > GOLDEN["threshold"])
+
+
+@pytest.fixture(scope="module")
+def frames():
+    return regenerate.render_frames()
+
+
+def test_golden_frames(frames, tmp_path):
+    for i, img in frames.items():
+        ref = _read_u8(HERE / "golden" / f"statue_{i:04d}.png")
+        worst, frac = _compare(img, ref)
+        if worst > GOLDEN["hard"] or frac > GOLDEN["fail_fraction"]:
+            vc.write_image(tmp_path / f"got_{i}.png", img / 255.0, pixel_format="uint8", transfer="linear")
+            pytest.fail(f"frame {i}: worst {worst} levels, {100 * frac:.2f}% over {GOLDEN['threshold']} "
+                        f"(written to {tmp_path})")
+
+
+def test_wrong_pipeline_fails_the_golden_frames():
+    """Averaging per-light ratios instead of taking the ratio of the superposed images is caught."""
+    from vidcomp.composite import composite_frame
+    from vidcomp.pipeline import Compositor
+    from vidcomp.shadow import shadow_ratio
+    ds = vc.load_dataset(SAMPLE / "dataset")
+    bg = vc.load_dataset(ds.background)
+    comp = Compositor(ds, bg, method=regenerate.METHOD)
+    lights = load_lights_jsonl(LIGHTS)
+    i = 12
+    frame = list(open_source(FRAMES))[i]
+    obj = vc.relight(ds, lights[i], method="barycentric")
+    ratios = [shadow_ratio(vc.relight(ds, [l], method="barycentric"), vc.relight(bg, [l], method="barycentric"),
+                           comp.noise) for l in lights[i]]
+    wrong = composite_frame(frame, obj, sum(ratios) / len(ratios), comp.alpha, comp.region)
+    ref = _read_u8(HERE / "golden" / f"statue_{i:04d}.png")
+    worst, frac = _compare(wrong, ref)
+    assert worst > GOLDEN["hard"] or frac > GOLDEN["fail_fraction"]
+
+
+def test_against_ground_truth_and_untouched_outside(frames):
+    ds = vc.load_dataset(SAMPLE / "dataset")
+    from vidcomp.pipeline import Compositor
+    comp = Compositor(ds, vc.load_dataset(ds.background), method="barycentric")
+    video = list(open_source(FRAMES))
+    for i, img in frames.items():
+        truth = _read_u8(SAMPLE / "video" / "truth" / f"{i:04d}.png")
+        outside = ~comp.region
+        assert np.array_equal(img[outside], video[i][outside])       # bit-exact outside
+        obj = np.abs(img.astype(int) - truth.astype(int)).mean(axis=2)
+        assert obj[comp.mask].mean() < GOLDEN["truth_object"]
+        assert obj[comp.active].mean() < GOLDEN["truth_active"]
+
+
+def test_cli_video_and_sequence_outputs(tmp_path):
+    out = tmp_path / "c.mp4"
+    assert main(["composite", "--dataset", str(SAMPLE / "dataset"), "--video", FRAMES, "--lights", LIGHTS,
+                 "--no-progress", "-o", str(out)]) == 0
+    src = open_source(str(out))
+    got = list(src)
+    assert len(got) == 24 and got[0].shape == (96, 128, 3)
+    assert not list(tmp_path.glob(".*part*"))
+    seq = tmp_path / "seq"
+    seq.mkdir()
+    pattern = str(seq / "%04d.png")
+    layers = str(seq / "l%04d.exr")
+    assert main(["composite", "--dataset", str(SAMPLE / "dataset"), "--video", FRAMES, "--lights", LIGHTS,
+                 "--no-progress", "--exr-layers", layers, "-o", pattern]) == 0
+    assert len(list(seq.glob("0*.png"))) == 24
+    import OpenImageIO as oiio
+    spec = oiio.ImageInput.open(layers % 3).spec()
+    assert {"R", "A", "object.R", "P.G", "active.Y"} <= set(spec.channelnames)
+    # --resume continues after the last frame written
+    for k in range(10, 24):
+        Path(pattern % k).unlink()
+    assert main(["composite", "--dataset", str(SAMPLE / "dataset"), "--video", FRAMES, "--lights", LIGHTS,
+                 "--no-progress", "--resume", "-o", pattern]) == 0
+    assert len(list(seq.glob("0*.png"))) == 24
+
+
+def test_cli_errors(tmp_path, capsys):
+    base = ["composite", "--dataset", str(SAMPLE / "dataset"), "--video", FRAMES, "--no-progress"]
+    bad = tmp_path / "bad.jsonl"
+    bad.write_text('{"frame": 0, "lights": []}\n{"frame": 5, "lights": []}\n')
+    cases = [
+        (base + ["--lights", str(bad), "-o", str(tmp_path / "o.mp4")], "line 2: frame 5 out of order"),
+        (base + ["--probe", "p.mp4", "--calib", "l.yaml", "-o", str(tmp_path / "o.mp4")], "not in this version"),
+        (base + ["--lights", LIGHTS, "-o", str(tmp_path / "o.xyz")], "unknown video format"),
+        (["composite", "--dataset", str(SAMPLE / "dataset"), "--video", str(tmp_path / "none.mp4"), "--lights",
+          LIGHTS, "-o", str(tmp_path / "o.mp4")], "no such video file"),
+    ]
+    for argv, match in cases:
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert match in err and len(err.strip().splitlines()) == 1, err
+    trunc = tmp_path / "t.mp4"
+    trunc.write_bytes(b"\x00\x00\x00\x18ftypmp42" + b"\x00" * 100)
+    assert main(["composite", "--dataset", str(SAMPLE / "dataset"), "--video", str(trunc), "--lights", LIGHTS,
+                 "-o", str(tmp_path / "o.mp4")]) == 2
+    assert not (tmp_path / "o.mp4").exists()
+
+
+def test_streaming_from_a_pipe_written_by_another_process(tmp_path):
+    """A producer process writes an MPEG-TS stream into a pipe; vidcomp composites it from stdin."""
+    ts = tmp_path / "in.ts"
+    import av
+    c = av.open(str(ts), "w", format="mpegts")
+    s = c.add_stream("libx264", rate=24)
+    s.width, s.height, s.pix_fmt = 128, 96, "yuv420p"
+    for f in open_source(FRAMES):
+        for p in s.encode(av.VideoFrame.from_ndarray(f, format="rgb24")):
+            c.mux(p)
+    for p in s.encode():
+        c.mux(p)
+    c.close()
+    producer = ("import sys, time\n"
+                f"data = open({str(ts)!r}, 'rb').read()\n"
+                "for k in range(0, len(data), 4096):\n"
+                "    sys.stdout.buffer.write(data[k:k + 4096]); sys.stdout.buffer.flush(); time.sleep(0.002)\n")
+    out = tmp_path / "live.mkv"
+    prod = subprocess.Popen([sys.executable, "-c", producer], stdout=subprocess.PIPE)
+    r = subprocess.run([sys.executable, "-m", "vidcomp", "composite", "--dataset", str(SAMPLE / "dataset"),
+                        "--video", "-", "--lights", LIGHTS, "--no-progress", "--method", "barycentric",
+                        "-o", str(out)], stdin=prod.stdout, capture_output=True, text=True, timeout=120)
+    prod.wait(timeout=30)
+    assert r.returncode == 0, r.stderr
+    n = len(list(open_source(str(out))))
+    dropped = 0
+    for line in r.stderr.splitlines():
+        if "dropped" in line:
+            dropped = int(line.split("frames dropped")[0].split(",")[-1])
+    assert n + dropped == 24 and n > 0
