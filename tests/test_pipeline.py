@@ -116,7 +116,8 @@ def test_cli_errors(tmp_path, capsys):
     bad.write_text('{"frame": 0, "lights": []}\n{"frame": 5, "lights": []}\n')
     cases = [
         (base + ["--lights", str(bad), "-o", str(tmp_path / "o.mp4")], "line 2: frame 5 out of order"),
-        (base + ["--probe", "p.mp4", "--calib", "l.yaml", "-o", str(tmp_path / "o.mp4")], "not in this version"),
+        (base + ["--probe", "p.mp4", "--calib", str(tmp_path / "l.yaml"), "-o", str(tmp_path / "o.mp4")],
+         "l.yaml: no such file"),
         (base + ["--lights", LIGHTS, "-o", str(tmp_path / "o.xyz")], "unknown video format"),
         (["composite", "--dataset", str(SAMPLE / "dataset"), "--video", str(tmp_path / "none.mp4"), "--lights",
           LIGHTS, "-o", str(tmp_path / "o.mp4")], "no such video file"),

@@ -49,3 +49,9 @@ GOLDEN = {"threshold": 1, "fail_fraction": 0.001, "hard": 3,
           # composite against Mitsuba's render of the scene with the object, barycentric,
           # 12-degree sample (measured: see the session note), mean 8-bit levels
           "truth_object": 12.0, "truth_active": 6.0}
+
+# Light detection on synthetic probes (640x640, Gaussian lobes of 0.8 deg, noise
+# 0.002): measured mean 0.007 deg, max 0.009 deg (the targets are 0.5
+# and 1.5 with the true calibration: we hold those); relative intensity within
+# 7% (target 10%); clipped lights estimated from their glow.
+PROBE = {"mean_deg": 0.5, "max_deg": 1.5, "rel_intensity": 0.10, "rel_intensity_saturated": 0.20}

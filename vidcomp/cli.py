@@ -7,6 +7,7 @@ what is wrong), 1 any other failure.  Outputs are written atomically.
 from __future__ import annotations
 
 import argparse
+import json
 import logging
 import sys
 import time
@@ -69,6 +70,9 @@ def _build_parser():
     src.add_argument("--lights", metavar="LIGHTS.jsonl", help="lights per frame (spec 3.2)")
     src.add_argument("--probe", metavar="PROBE", help="fisheye radiance-map video (needs --calib)")
     c.add_argument("--calib", metavar="LENS.yaml", help="lens calibration of the probe")
+    c.add_argument("--probe-color", default="srgb", choices=("srgb", "linear"), help="8-bit probe transfer function")
+    c.add_argument("--probe-gain", type=float, default=1.0, metavar="G",
+                   help="scale detected intensities into dataset-light units")
     c.add_argument("--active-region", metavar="MASK", help="image: nonzero where the object may change the scene "
                                                            "(default: computed from the two datasets)")
     c.add_argument("--method", default="auto", choices=METHODS, help="relighting method (default auto)")
@@ -85,6 +89,21 @@ def _build_parser():
     c.add_argument("-o", "--output", required=True, metavar="OUT", help="video file (.mp4, .mkv, .mov) or image "
                                                                           "pattern (out/%%04d.png)")
     c.set_defaults(func=_cmd_composite)
+
+    li = sub.add_parser("lights", help="detect the light sources in a fisheye radiance map, frame by frame",
+                        description="Per frame: low-pass filter, threshold above the robust background, split "
+                                    "components at local maxima, intensity-weighted centroid, intensity integrated "
+                                    "over the pixels' solid angles (clipped lights: fitted to their glow), "
+                                    "direction through the lens model rotated by R; tracked over frames.")
+    li.add_argument("probe", metavar="PROBE", help="image, image sequence (probe/%%04d.exr), video file or device")
+    li.add_argument("--calib", required=True, metavar="LENS.yaml", help="lens calibration (spec 4)")
+    li.add_argument("--probe-color", default="srgb", choices=("srgb", "linear"),
+                    help="transfer function of 8-bit probe frames (float images are linear)")
+    li.add_argument("--probe-gain", type=float, default=1.0, metavar="G",
+                    help="scale detected intensities into dataset-light units")
+    li.add_argument("--no-track", action="store_true", help="independent frames (no identities, no smoothing)")
+    li.add_argument("-o", "--output", required=True, metavar="LIGHTS.jsonl")
+    li.set_defaults(func=_cmd_lights)
 
     d = sub.add_parser("demo", help="composite the shipped sample (samples/statue) into demo.mp4",
                        description="vidcomp composite on the shipped sample scene, with no other arguments.")
@@ -144,12 +163,14 @@ def _cmd_composite(args):
     from .io.video import is_pattern, open_sink, open_source
     from .lights import load_lights_jsonl
     from .pipeline import Compositor, composite_video
-    if args.probe is not None:
-        raise InputError(args.probe, "light detection from a probe video is not in this version; "
-                                     "give --lights LIGHTS.jsonl")
     if args.resume and not is_pattern(args.output):
         raise InputError(args.output, "--resume needs an image-sequence output (out/%04d.png)")
-    frames_lights = load_lights_jsonl(args.lights)
+    if args.probe is not None:
+        if not args.calib:
+            raise InputError("--probe", "needs --calib LENS.yaml")
+        frames_lights, _ = _probe_lights(args.probe, args.calib, color=args.probe_color, gain=args.probe_gain)
+    else:
+        frames_lights = load_lights_jsonl(args.lights)
     ds = load_dataset(args.dataset)
     if ds.background is None:
         raise InputError(Path(args.dataset) / "dataset.json", "has no 'background' dataset: compositing needs one")
@@ -190,6 +211,39 @@ def _cmd_composite(args):
     if stats.interrupted:
         log.warning("interrupted: %s holds the %d frames done", args.output, stats.frames)
         return 130
+    return 0
+
+
+def _probe_lights(probe, calib, *, color, gain, track=True, out_lines=None):
+    """Lights per frame from a probe: (list of lists of DirectionalLight, json lines)."""
+    from .lights import parse_lights
+    from .probe import detect_sequence, load_lens
+    lens = load_lens(calib)
+    frames, lines = [], []
+    for i, dets, clipped in detect_sequence(probe, lens, color=color, track=track):
+        if clipped > 0.5:
+            log.warning("%s: frame %d is saturated (%.0f%% of the image circle clipped): expose the probe "
+                        "darker", probe, i, 100 * clipped)
+        entries = [d.to_json(gain) for d in dets]
+        lines.append(json.dumps({"frame": i, "lights": entries}))
+        frames.append(parse_lights(entries, f"{probe}: frame {i}"))
+    if not frames:
+        raise InputError(probe, "no probe frames")
+    return frames, lines
+
+
+def _cmd_lights(args):
+    from .io.images import atomic_path
+    if not args.probe_gain > 0:
+        raise InputError("--probe-gain", f"must be positive, got {args.probe_gain}")
+    t0 = time.perf_counter()
+    frames, lines = _probe_lights(args.probe, args.calib, color=args.probe_color, gain=args.probe_gain,
+                                  track=not args.no_track)
+    with atomic_path(args.output) as tmp:
+        tmp.write_text("\n".join(lines) + "\n")
+    n = sum(len(f) for f in frames)
+    log.info("%s: %d frames, %d lights (%.1f per frame), %.1f ms per frame", args.output, len(frames), n,
+             n / len(frames), 1e3 * (time.perf_counter() - t0) / len(frames))
     return 0
 
 

@@ -1,0 +1,149 @@
+"""End-to-end compositing: frames per second and the share of each stage; memory over a long stream.
+
+1. Speed: an analytic scene (Phong sphere before a wall, 10-degree quarter
+   sphere of lights, float16 store) at 720x480 and 1920x1080; a synthetic H.264
+   video of it; the pipeline decodes, relights object and background, takes
+   the shadow ratio, composites and encodes H.264.  Stages are timed
+   separately on the same frames: decode, relight (object + background, the
+   lights change every frame), ratio + composite, encode; the end-to-end figure
+   is the real pipeline (decode in its own thread), next to the decode-only
+   rate of the same file as a baseline measured in the same run.
+2. Memory: a 10,000-frame synthetic stream (frames generated on the fly,
+   lights changing every frame) through the same loop; resident memory is
+   sampled every 1,000 frames: it must stay flat.
+
+    python bench/composite_speed.py [--sizes 720x480,1920x1080] [--frames 120] [--long 10000]
+"""
+
+import argparse
+import os
+import sys
+import tempfile
+import time
+from fractions import Fraction
+from pathlib import Path
+
+import numpy as np
+from _common import machine
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from relight_speed import build  # noqa: E402
+
+import vidcomp as vc  # noqa: E402
+from vidcomp.composite import encode_u8  # noqa: E402
+from vidcomp.io.video import VideoSource, open_sink, open_source  # noqa: E402
+from vidcomp.pipeline import Compositor, composite_video  # noqa: E402
+from vidcomp.synthetic import angles_to_dirs  # noqa: E402
+
+
+def lights_for(ds, n):
+    out = []
+    for i in range(n):
+        az = -40 + 80 * (i % 97) / 97
+        out.append([vc.PointLight(ds.center + 0.6 * angles_to_dirs(az, 35.0), 1.0),
+                    vc.PointLight(ds.center + 0.6 * angles_to_dirs(30.0, 60.0), [0.2, 0.2, 0.25])])
+    return out
+
+
+def make_video(path, ds, frames):
+    sink = open_sink(str(path), ds.width, ds.height, Fraction(30), crf=23)
+    bg = vc.relight(ds, [vc.DirectionalLight(angles_to_dirs(0.0, 45.0), 1.0)], method="nearest")
+    base = encode_u8(np.clip(bg, 0, 1), "srgb")
+    for i in range(frames):
+        sink.write(np.roll(base, i % 7, axis=1))
+    sink.close()
+
+
+def rss_mb():
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith("VmRSS"):
+                return int(line.split()[1]) / 1024
+    return float("nan")
+
+
+class NullSink:
+    count = 0
+
+    def write(self, frame):
+        self.count += 1
+
+    def close(self, ok=True):
+        pass
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--sizes", default="720x480,1920x1080")
+    ap.add_argument("--frames", type=int, default=120)
+    ap.add_argument("--long", type=int, default=10000)
+    args = ap.parse_args()
+    print(f"# composite speed ({machine()})\n")
+    print("| size | method | end-to-end frames/s | decode-only frames/s | decode | relight obj+bg | ratio+composite | encode |")
+    print("|---|---|---|---|---|---|---|---|")
+    tmp = Path(tempfile.mkdtemp())
+    for size in args.sizes.split(","):
+        w, h = map(int, size.split("x"))
+        ds = build(w, h, 10.0)
+        bg = build(w, h, 10.0)
+        video = tmp / f"in_{w}.mp4"
+        make_video(video, ds, args.frames)
+        lights = lights_for(ds, args.frames)
+        t = time.perf_counter()
+        n = sum(1 for _ in open_source(str(video)))
+        dec_fps = n / (time.perf_counter() - t)
+        for method in ("barycentric", "depth"):
+            comp = Compositor(ds, bg, method=method, active=np.ones((h, w), bool))
+            comp.frame(next(iter(open_source(str(video)))), lights[0])  # compile
+            frames = list(open_source(str(video)))[:20]
+            st = {"decode": 1 / dec_fps, "relight": 0.0, "composite": 0.0, "encode": 0.0}
+            sink = open_sink(str(tmp / "stage.mp4"), w, h, Fraction(30))
+            for i, f in enumerate(frames):
+                t = time.perf_counter()
+                comp._key = None
+                obj, P = comp.layers(lights[i])
+                t1 = time.perf_counter()
+                out = vc.composite.composite_frame(f, obj, P, comp.alpha, comp.region)
+                t2 = time.perf_counter()
+                sink.write(out)
+                t3 = time.perf_counter()
+                st["relight"] += (t1 - t) / len(frames)
+                st["composite"] += (t2 - t1) / len(frames)
+                st["encode"] += (t3 - t2) / len(frames)
+            sink.close()
+            tot = sum(st.values())
+            comp = Compositor(ds, bg, method=method, active=np.ones((h, w), bool))
+            out_path = tmp / f"out_{w}_{method}.mp4"
+            stats = composite_video(comp, open_source(str(video)), lights,
+                                    open_sink(str(out_path), w, h, Fraction(30)), progress=False)
+            fps = stats.frames / stats.seconds
+            shares = " | ".join(f"{1e3 * st[k]:.1f} ms ({100 * st[k] / tot:.0f}%)"
+                                for k in ("decode", "relight", "composite", "encode"))
+            print(f"| {w}x{h} | {method} | {fps:.1f} | {dec_fps:.0f} | {shares} |", flush=True)
+
+    # long stream: memory must stay flat
+    ds = build(320, 240, 10.0)
+    comp = Compositor(ds, ds, method="barycentric", active=np.ones((240, 320), bool))
+    lights = lights_for(ds, args.long)
+    frame = encode_u8(np.clip(ds.image(10), 0, 1), "srgb")
+    frame = np.repeat(frame, 3, axis=2) if frame.shape[2] == 1 else frame
+    samples = []
+
+    def gen():
+        for i in range(args.long):
+            if i % 1000 == 0:
+                samples.append((i, rss_mb()))
+            yield frame
+    src = VideoSource("synthetic", 320, 240, Fraction(30), args.long, False, gen(), None)
+    t = time.perf_counter()
+    stats = composite_video(comp, src, lights, NullSink(), progress=False)
+    dt = time.perf_counter() - t
+    print(f"\n{args.long}-frame synthetic stream (320x240, lights change every frame): {stats.frames} frames "
+          f"in {dt:.1f} s; resident memory every 1,000 frames (MB): "
+          + ", ".join(f"{m:.0f}" for _, m in samples)
+          + f"; growth first->last {samples[-1][1] - samples[0][1]:+.1f} MB")
+    os.system(f"rm -rf {tmp}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,77 @@
+"""vidcomp lights, and composite --probe against composite --lights on the shipped sample."""
+
+import json
+
+import numpy as np
+from conftest import SAMPLE
+
+from vidcomp.cli import main
+from vidcomp.io import write_image
+from vidcomp.io.video import open_source
+from vidcomp.lights import load_lights_jsonl
+from vidcomp.probe import save_lens
+from vidcomp.probe.synthetic import fisheye_lens, render_probe
+
+GAIN = 0.25  # probe units -> dataset-light units in this synthetic set-up
+# the probe looks up (its z axis is the scene's -y), as a fisheye at the object's place does
+R_UP = np.array([[1.0, 0, 0], [0, 0, -1.0], [0, 1.0, 0]])
+
+
+def _probe_sequence(tmp_path, frames_lights, lens):
+    d = tmp_path / "probe"
+    d.mkdir()
+    center = np.array(json.loads((SAMPLE / "dataset" / "dataset.json").read_text())["light_surface"]["center"])
+    for i, lights in enumerate(frames_lights):
+        ls = []
+        for l in lights:
+            direction = np.asarray(l.position) - center
+            ls.append((R_UP.T @ (direction / np.linalg.norm(direction)), np.asarray(l.intensity) / GAIN))
+        write_image(d / f"{i:04d}.exr", render_probe(lens, ls, rng=np.random.default_rng(i)), pixel_format="float")
+    return str(d / "%04d.exr")
+
+
+def test_lights_command_and_probe_composite(tmp_path, capsys):
+    lens = fisheye_lens(size=320)
+    lens.R = R_UP
+    save_lens(tmp_path / "lens.yaml", lens)
+    truth_lights = load_lights_jsonl(SAMPLE / "video" / "lights.jsonl")
+    probe = _probe_sequence(tmp_path, truth_lights, lens)
+    out = tmp_path / "lights.jsonl"
+    assert main(["lights", probe, "--calib", str(tmp_path / "lens.yaml"), "--probe-gain", str(GAIN),
+                 "-o", str(out)]) == 0
+    got = load_lights_jsonl(out)
+    assert len(got) == len(truth_lights) and all(len(g) == 2 for g in got)
+    line = json.loads(out.read_text().splitlines()[0])
+    assert "pixel" in line["lights"][0] and line["lights"][0]["type"] == "directional"
+    # composite from the probe against composite from the true lights (fixed-distance method: a light
+    # of intensity I at the light sphere is the directional light of intensity I)
+    a, b = tmp_path / "a", tmp_path / "b"
+    a.mkdir(), b.mkdir()
+    base = ["composite", "--dataset", str(SAMPLE / "dataset"), "--video", str(SAMPLE / "video" / "frames" / "%04d.png"),
+            "--method", "barycentric", "--no-progress"]
+    assert main(base + ["--probe", probe, "--calib", str(tmp_path / "lens.yaml"), "--probe-gain", str(GAIN),
+                        "-o", str(a / "%04d.png")]) == 0
+    assert main(base + ["--lights", str(SAMPLE / "video" / "lights.jsonl"), "-o", str(b / "%04d.png")]) == 0
+    fa, fb = list(open_source(str(a / "%04d.png"))), list(open_source(str(b / "%04d.png")))
+    diff = np.mean([np.abs(x.astype(int) - y.astype(int)).mean() for x, y in zip(fa, fb)])
+    assert diff < 1.0, diff
+
+
+def test_lights_errors(tmp_path, capsys):
+    lens = fisheye_lens(size=320)
+    save_lens(tmp_path / "lens.yaml", lens)
+    write_image(tmp_path / "p.exr", np.zeros((100, 100, 3)), pixel_format="float")
+    assert main(["lights", str(tmp_path / "p.exr"), "--calib", str(tmp_path / "lens.yaml"), "-o",
+                 str(tmp_path / "l.jsonl")]) == 2
+    err = capsys.readouterr().err
+    assert "100x100, the calibration is for 320x320" in err and not (tmp_path / "l.jsonl").exists()
+    # a frame with no light is valid: zero lights
+    write_image(tmp_path / "dark.exr", render_probe(lens, []), pixel_format="float")
+    assert main(["lights", str(tmp_path / "dark.exr"), "--calib", str(tmp_path / "lens.yaml"), "-o",
+                 str(tmp_path / "d.jsonl")]) == 0
+    assert json.loads((tmp_path / "d.jsonl").read_text()) == {"frame": 0, "lights": []}
+    # all-white 8-bit frame: saturated, said so
+    write_image(tmp_path / "white.png", np.ones((320, 320, 3)))
+    assert main(["lights", str(tmp_path / "white.png"), "--calib", str(tmp_path / "lens.yaml"), "-o",
+                 str(tmp_path / "w.jsonl")]) == 0
+    assert "saturated" in capsys.readouterr().err

@@ -1,0 +1,113 @@
+"""Light detection against synthetic probes with known truth (directions, intensities)."""
+
+import math
+
+import numpy as np
+import pytest
+from tolerances import PROBE
+
+from vidcomp.composite import encode_u8
+from vidcomp.probe.detect import LightDetector
+from vidcomp.probe.synthetic import fisheye_lens, render_probe
+from vidcomp.probe.track import LightTracker
+
+
+def _random_dirs(n, rng, min_sep=10.0, max_off_axis=92.0):
+    out = []
+    while len(out) < n:
+        d = rng.normal(size=3)
+        d /= np.linalg.norm(d)
+        if math.degrees(math.acos(d[2])) < max_off_axis and all(
+                math.degrees(math.acos(np.clip(d @ e, -1, 1))) > min_sep for e in out):
+            out.append(d)
+    return out
+
+
+def _match(dets, d):
+    best = min(dets, key=lambda x: -float(x.direction @ d))
+    return best, math.degrees(math.acos(np.clip(best.direction @ d, -1, 1)))
+
+
+@pytest.mark.parametrize("model", ["fisheye", "omnidir"])
+def test_directions_and_relative_intensities(model):
+    lens = fisheye_lens(model=model)
+    rng = np.random.default_rng(5)
+    dirs = _random_dirs(8, rng)
+    ints = rng.uniform(0.3, 2.0, len(dirs))
+    frame = render_probe(lens, list(zip(dirs, ints)), rng=rng)
+    dets = LightDetector(lens).detect(frame)
+    assert len(dets) == len(dirs)
+    errs, ratio = [], []
+    for d, i in zip(dirs, ints):
+        det, e = _match(dets, d)
+        errs.append(e)
+        ratio.append(det.intensity.mean() / i)
+    ratio = np.array(ratio) / np.mean(ratio)
+    assert np.mean(errs) < PROBE["mean_deg"] and np.max(errs) < PROBE["max_deg"]
+    assert np.all(np.abs(ratio - 1) < PROBE["rel_intensity"])
+
+
+def test_close_lights_stay_apart_and_outside_circle_is_ignored():
+    lens = fisheye_lens()
+    a = np.array([0.3, -0.2, 0.93])
+    a /= np.linalg.norm(a)
+    axis = np.cross(a, [0, 0, 1.0])
+    axis /= np.linalg.norm(axis)
+    b = a * math.cos(math.radians(3)) + np.cross(axis, a) * math.sin(math.radians(3))
+    frame = render_probe(lens, [(a, 1.0), (b, 0.7)], spread_deg=0.5)
+    frame[2:6, 2:6] = 50.0  # a bright corner outside the image circle
+    dets = LightDetector(lens).detect(frame)
+    assert len(dets) == 2
+    assert _match(dets, a)[1] < PROBE["max_deg"] and _match(dets, b)[1] < PROBE["max_deg"]
+
+
+def test_no_light_and_saturated_lights():
+    lens = fisheye_lens()
+    assert LightDetector(lens).detect(render_probe(lens, [])) == []
+    d = np.array([0.2, -0.4, 0.9])
+    d /= np.linalg.norm(d)
+    e = np.array([-0.5, 0.1, 0.86])
+    e /= np.linalg.norm(e)
+    lin = render_probe(lens, [(d, 2.0), (e, 1.0)], spread_deg=1.2, exposure=0.02)
+    u8 = encode_u8(lin, "srgb")
+    clipped = np.any(u8 >= 255, axis=2)
+    assert clipped.any()
+    from vidcomp.composite import decode_u8
+    dets = LightDetector(lens).detect(decode_u8(u8, "srgb"), clipped)
+    assert len(dets) == 2 and all(x.saturated for x in dets)
+    r = _match(dets, d)[0].intensity.mean() / _match(dets, e)[0].intensity.mean()
+    assert abs(r / 2.0 - 1) < PROBE["rel_intensity_saturated"]
+
+
+def test_extended_source_is_not_one_point():
+    lens = fisheye_lens()
+    c = np.array([0.0, -0.5, 0.87])
+    c /= np.linalg.norm(c)
+    # a "window": many overlapping lobes over ~20 degrees
+    lights = []
+    for du in np.linspace(-0.15, 0.15, 9):
+        for dv in np.linspace(-0.1, 0.1, 7):
+            lights.append((c + np.array([du, dv, 0]), 0.05))
+    dets = LightDetector(lens).detect(render_probe(lens, lights, spread_deg=1.5))
+    assert len(dets) >= 4 and all(x.extended for x in dets)
+
+
+def test_tracking_identities_hold_and_smoothing():
+    lens = fisheye_lens()
+    det = LightDetector(lens)
+    tr = LightTracker(fps=30)
+    rng = np.random.default_rng(2)
+    ids, jitter_raw, jitter_out = [], [], []
+    base = np.array([0.1, -0.3, 0.95])
+    for k in range(30):
+        moving = np.array([-0.6 + 0.02 * k, 0.0, 0.8])
+        still = base + rng.normal(0, 0.0015, 3)  # jitter of about 0.1 degree
+        lights = [(still, 1.0)] + ([] if k == 15 else [(moving, 0.8)])  # the moving one vanishes at frame 15
+        out = tr.update(det.detect(render_probe(lens, lights, rng=rng)))
+        assert len(out) == 2  # held through the gap: no popping
+        ids.append(sorted(o.ident for o in out))
+        s = min(out, key=lambda o: -float(o.direction @ (base / np.linalg.norm(base))))
+        jitter_out.append(s.direction)
+        jitter_raw.append(still / np.linalg.norm(still))
+    assert all(i == ids[0] for i in ids)
+    assert np.std(np.array(jitter_out)[10:], 0).sum() < 0.7 * np.std(np.array(jitter_raw)[10:], 0).sum()

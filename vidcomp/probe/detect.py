@@ -1,0 +1,258 @@
+"""Light sources in a fisheye radiance map (paper section 3.3), done properly.
+
+Per frame:
+
+1. luminance (Rec. 709 weights) of the linear frame; pixels outside the image
+   circle are not image;
+2. low-pass filter (Gaussian, ``sigma`` pixels) and a threshold well above the
+   frame's robust background (median + ``k`` MAD, and a fraction of the peak);
+3. connected components of the thresholded image; within a component, local
+   maxima at least ``min_separation`` degrees apart are separate lights (a
+   watershed splits the component between them), so two lights a few degrees
+   apart stay two;
+4. each light's pixel is the centroid of its pixels weighted by their
+   radiance above the local background (the median of a ring around it); its
+   intensity is that excess radiance integrated over the pixels' solid angles
+   (so the relative strengths of two lights come out right); a component
+   with clipped pixels is flagged ``saturated`` and its intensity is
+   estimated from the unclipped glow by fitting a radially symmetric Gaussian
+   (``log L = a - r^2 / (2 s^2)``) to it;
+5. a component much larger than a point source's glow (``extended_deg``) is a
+   window or a lamp shade: it is reported as a grid of directional lights
+   that sample it, each with its own integrated intensity, never as one point
+   at its centroid (spec 3.1).
+
+Directions come from the lens model's own inverse and are rotated by ``R``
+into the scene frame.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["Detection", "LightDetector"]
+
+LUMA = np.array([0.2126, 0.7152, 0.0722], np.float32)
+
+
+@dataclass
+class Detection:
+    """One detected light.
+
+    pixel : (u, v) centroid in the probe image;  direction : (3,) unit, scene frame
+    intensity : (3,) RGB, probe units (linear radiance x steradians)
+    saturated : bool;  extended : bool (a sample of an extended source);  area_px : int
+    """
+    pixel: tuple
+    direction: np.ndarray
+    intensity: np.ndarray
+    saturated: bool = False
+    extended: bool = False
+    area_px: int = 0
+    ident: int = -1
+
+    def to_json(self, gain: float = 1.0) -> dict:
+        d = {"type": "directional", "direction": [round(float(x), 6) for x in self.direction],
+             "intensity": [round(float(x) * gain, 6) for x in self.intensity],
+             "pixel": [round(float(self.pixel[0]), 2), round(float(self.pixel[1]), 2)]}
+        if self.saturated:
+            d["saturated"] = True
+        if self.extended:
+            d["extended"] = True
+        if self.ident >= 0:
+            d["id"] = int(self.ident)
+        return d
+
+
+@dataclass
+class LightDetector:
+    """Detects lights in frames of one probe (state: the lens's per-pixel maps, built once).
+
+    Parameters
+    ----------
+    lens : Lens
+    sigma : float, pixels             low-pass filter
+    k_mad : float                     threshold: median + k_mad * 1.4826 MAD of the in-circle luminance ...
+    peak_fraction : float             ... and at least this fraction of the frame's brightest pixel
+    min_separation_deg : float        local maxima closer than this are one light
+    extended_deg : float              components whose equivalent diameter exceeds this are extended sources
+    saturation : float                encoded values at or above this (0..1) are clipped
+    """
+    lens: object
+    sigma: float = 1.5
+    k_mad: float = 12.0
+    peak_fraction: float = 0.05
+    min_separation_deg: float = 2.0
+    extended_deg: float = 8.0
+    saturation: float = 0.995
+    _maps: dict = field(default_factory=dict, repr=False)
+
+    def _prepare(self, h, w):
+        if "dirs" in self._maps:
+            return self._maps
+        (cu, cv), cr = self.lens.image_circle()
+        u, v = np.meshgrid(np.arange(w, dtype=float), np.arange(h, dtype=float))
+        inside = (u - cu) ** 2 + (v - cv) ** 2 <= (cr - 1.0) ** 2
+        dirs = self.lens.unproject(np.stack([u, v], -1))
+        omega = self.lens.solid_angle_map()
+        ok = inside & np.all(np.isfinite(dirs), -1) & np.isfinite(omega)
+        omega = np.where(ok, omega, 0.0)
+        # pixels per degree at the centre, for separations given in degrees
+        c = np.array([[cu, cv], [cu + 1.0, cv]])
+        dc = self.lens.unproject(c)
+        deg_per_px = math.degrees(math.acos(np.clip(dc[0] @ dc[1], -1, 1))) or 1.0
+        self._maps = {"inside": ok, "inside_sub": ok[::4, ::4], "dirs": dirs, "omega": omega,
+                      "deg_per_px": deg_per_px}
+        return self._maps
+
+    def detect(self, frame, clipped=None) -> list:
+        """Lights in one frame.
+
+        Parameters
+        ----------
+        frame : (H, W, 3) float32, linear radiance
+        clipped : (H, W) bool or None, pixels whose encoded value was clipped
+
+        Returns
+        -------
+        list of Detection (directions in the scene frame), brightest first
+        """
+        import cv2
+        from skimage.feature import peak_local_max
+        from skimage.segmentation import watershed
+        h, w = frame.shape[:2]
+        m = self._prepare(h, w)
+        inside = m["inside"]
+        if frame.shape[2] >= 3:
+            lum = cv2.transform(np.ascontiguousarray(frame[..., :3], np.float32), LUMA[None, :])
+        else:
+            lum = np.ascontiguousarray(frame[..., 0], np.float32)
+        lum[~inside] = 0.0
+        if not inside.any():
+            return []
+        smooth = cv2.GaussianBlur(lum, (0, 0), self.sigma)
+        # robust background level on a 1-in-16 sub-sample (a light covers a tiny fraction of the frame)
+        vals = smooth[::4, ::4][m["inside_sub"]]
+        med = float(np.median(vals))
+        mad = float(np.median(np.abs(vals - med))) * 1.4826
+        peak = float(smooth.max())
+        thr = max(med + self.k_mad * max(mad, 1e-6 * max(peak, 1e-12)), self.peak_fraction * peak)
+        if peak <= thr or peak <= 0:
+            return []
+        fg = (smooth > thr) & inside
+        n, labels, stats, _ = cv2.connectedComponentsWithStats(fg.astype(np.uint8), connectivity=8)
+        sep_px = max(1, int(round(self.min_separation_deg / m["deg_per_px"])))
+        out = []
+        for lab in range(1, n):
+            x0, y0, bw, bh, area = stats[lab]
+            pad = 3 * sep_px + 4
+            ys, ye = max(0, y0 - pad), min(h, y0 + bh + pad)
+            xs, xe = max(0, x0 - pad), min(w, x0 + bw + pad)
+            comp = labels[ys:ye, xs:xe] == lab
+            # local background: median of a ring around the component
+            ring = cv2.dilate(comp.astype(np.uint8), np.ones((5, 5), np.uint8), iterations=2).astype(bool) & ~comp
+            ring &= inside[ys:ye, xs:xe]
+            bgv = float(np.median(lum[ys:ye, xs:xe][ring])) if ring.any() else med
+            diameter_deg = 2 * math.sqrt(area / math.pi) * m["deg_per_px"]
+            sat = clipped is not None and bool(np.any(clipped[ys:ye, xs:xe][comp]))
+            if diameter_deg > self.extended_deg and not sat:
+                out.extend(self._extended(frame, lum, comp, (ys, xs), bgv, m))
+                continue
+            sm = np.where(comp, smooth[ys:ye, xs:xe], 0)
+            peaks = _distinct_peaks(sm, peak_local_max(sm, min_distance=max(1, sep_px // 2), threshold_abs=thr,
+                                                       exclude_border=False))
+            if len(peaks) > 1 and not sat:
+                markers = np.zeros(comp.shape, np.int32)
+                for k, (py, px) in enumerate(peaks, 1):
+                    markers[py, px] = k
+                parts = watershed(-sm, markers, mask=comp)
+                regions = [parts == k for k in range(1, len(peaks) + 1)]
+            else:
+                regions = [comp]
+            for reg in regions:
+                det = self._measure(frame, lum, reg, (ys, xs), bgv, m,
+                                    None if clipped is None else clipped[ys:ye, xs:xe])
+                if det is not None:
+                    out.append(det)
+        out.sort(key=lambda d: -float(d.intensity.sum()))
+        return out
+
+    def _measure(self, frame, lum, reg, origin, bgv, m, clipped):
+        ys, xs = origin
+        yy, xx = np.nonzero(reg)
+        Y, X = yy + ys, xx + xs
+        excess_l = np.maximum(lum[Y, X] - bgv, 0.0)
+        if excess_l.sum() <= 0:
+            return None
+        wgt = excess_l * m["omega"][Y, X]
+        cu = float((X * wgt).sum() / wgt.sum())
+        cv_ = float((Y * wgt).sum() / wgt.sum())
+        excess = np.maximum(frame[Y, X, :3] - bgv, 0.0)
+        inten = (excess * m["omega"][Y, X, None]).sum(axis=0)
+        sat = clipped is not None and bool(clipped[yy, xx].any())
+        if sat:
+            glow = self._from_glow(frame, lum, X, Y, cu, cv_, bgv, clipped[yy, xx], m)
+            if glow is not None:
+                inten = glow
+        direction = self.lens.to_scene(self.lens.unproject(np.array([cu, cv_])))
+        return Detection((cu, cv_), direction / np.linalg.norm(direction), np.asarray(inten, np.float64), sat,
+                         False, int(len(Y)))
+
+    def _from_glow(self, frame, lum, X, Y, cu, cv_, bgv, clip, m):
+        """Integrated intensity of a clipped light from a Gaussian fitted to its unclipped glow."""
+        ok = ~clip & (lum[Y, X] > bgv)
+        if ok.sum() < 6:
+            return None
+        r2 = (X[ok] - cu) ** 2 + (Y[ok] - cv_) ** 2
+        ln = np.log(lum[Y[ok], X[ok]] - bgv)
+        A = np.stack([np.ones_like(r2), r2], 1)
+        (a, b), *_ = np.linalg.lstsq(A, ln, rcond=None)
+        if not b < 0:
+            return None
+        s2 = -1.0 / (2.0 * b)
+        total_l = math.exp(a) * 2 * math.pi * s2 * float(m["omega"][int(round(cv_)), int(round(cu))])
+        # colour from the unclipped glow
+        rgb = np.maximum(frame[Y[ok], X[ok], :3] - bgv, 0).sum(0)
+        lsum = float(rgb @ LUMA) or 1.0
+        return rgb / lsum * total_l
+
+    def _extended(self, frame, lum, comp, origin, bgv, m):
+        """An extended source as a grid of directional lights, cells ~extended_deg/2 wide."""
+        ys, xs = origin
+        cell = max(2, int(round(self.extended_deg / 2 / m["deg_per_px"])))
+        yy, xx = np.nonzero(comp)
+        out = []
+        for gy in range(yy.min(), yy.max() + 1, cell):
+            for gx in range(xx.min(), xx.max() + 1, cell):
+                sub = np.zeros_like(comp)
+                sub[gy:gy + cell, gx:gx + cell] = comp[gy:gy + cell, gx:gx + cell]
+                if sub.sum() < max(2, cell * cell // 4):
+                    continue
+                det = self._measure(frame, lum, sub, origin, bgv, m, None)
+                if det is not None:
+                    det.extended = True
+                    out.append(det)
+        return out
+
+
+def _distinct_peaks(img, peaks, dip=0.8):
+    """Peaks that are separate lights: the profile to every brighter kept peak dips below ``dip`` x this one."""
+    order = sorted(range(len(peaks)), key=lambda k: -img[tuple(peaks[k])])
+    kept = []
+    for k in order:
+        p = peaks[k]
+        v = img[tuple(p)]
+        separate = True
+        for q in kept:
+            n = int(max(abs(p[0] - q[0]), abs(p[1] - q[1]))) * 2 + 2
+            ys = np.rint(np.linspace(p[0], q[0], n)).astype(int)
+            xs = np.rint(np.linspace(p[1], q[1], n)).astype(int)
+            if img[ys, xs].min() > dip * v:
+                separate = False
+                break
+        if separate:
+            kept.append(p)
+    return np.array(kept).reshape(-1, 2)

@@ -1,0 +1,69 @@
+"""Probe frames as linear float with a clipped-pixel mask, from any source vidcomp reads."""
+
+from __future__ import annotations
+
+import os
+
+import numpy as np
+
+from ..colour import eotf_sRGB
+from ..errors import InputError
+
+__all__ = ["probe_frames"]
+
+_FLOAT_EXT = (".exr", ".hdr", ".tif", ".tiff", ".pfm")
+_IMAGE_EXT = _FLOAT_EXT + (".png", ".jpg", ".jpeg", ".bmp")
+
+
+def probe_frames(spec: str, *, color: str = "srgb"):
+    """Yield ``(frame (H, W, 3) float32 linear, clipped (H, W) bool or None)``.
+
+    Float images (EXR, HDR, float TIFF) are linear HDR and never clipped;
+    8-bit sources are decoded with ``color`` and their pixels at 255 are clipped.
+    Returns (iterator, (width, height), fps or None).
+    """
+    from ..io.images import read_image
+    from ..io.video import is_pattern, open_source
+    spec = str(spec)
+    ext = os.path.splitext(spec)[1].lower()
+    if not is_pattern(spec) and ext in _IMAGE_EXT:
+        img = read_image(spec, raw=True)
+        floaty = img.dtype == np.float32 and ext in _FLOAT_EXT
+
+        def one():
+            yield _decode(img, floaty, color)
+        return one(), (img.shape[1], img.shape[0]), None
+    if is_pattern(spec) and ext in _FLOAT_EXT:
+        files = []
+        i = 0
+        while os.path.isfile(spec % i) or (i == 0 and os.path.isfile(spec % 1)):
+            if os.path.isfile(spec % i):
+                files.append(spec % i)
+            i += 1
+        if not files:
+            raise InputError(spec, "image sequence has no frames")
+        first = read_image(files[0], raw=True)
+
+        def seq():
+            for p in files:
+                yield _decode(read_image(p, raw=True), True, color)
+        return seq(), (first.shape[1], first.shape[0]), None
+    src = open_source(spec)
+
+    def vid():
+        try:
+            for f in src:
+                yield _decode(f.astype(np.float32) / 255.0, False, color, clipped=np.any(f >= 255, axis=2))
+        finally:
+            src.close()
+    return vid(), (src.width, src.height), float(src.fps)
+
+
+def _decode(img, floaty, color, clipped=None):
+    img = img[..., :3] if img.shape[2] >= 3 else np.repeat(img, 3, axis=2)
+    if floaty:
+        return np.maximum(img, 0).astype(np.float32), None
+    if clipped is None:
+        clipped = np.any(img >= 254.5 / 255.0, axis=2)
+    lin = eotf_sRGB(img) if color == "srgb" else img.astype(np.float32)
+    return lin, clipped
