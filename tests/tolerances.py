@@ -55,3 +55,10 @@ GOLDEN = {"threshold": 1, "fail_fraction": 0.001, "hard": 3,
 # and 1.5 with the true calibration: we hold those); relative intensity within
 # 7% (target 10%); clipped lights estimated from their glow.
 PROBE = {"mean_deg": 0.5, "max_deg": 1.5, "rel_intensity": 0.10, "rel_intensity_saturated": 0.20}
+
+# Lens calibration from 18 synthetic 480x480 board views (about a third are lost
+# where the fisheye bends the board too much): the recovered model against the
+# true one, within 60 degrees of the axis (where the boards were): measured mean
+# 0.15, max 0.23 degrees; beyond 80 degrees the fit extrapolates (mean 0.85).
+# Orientation from three lights: a detection error of ~0.01 degree.
+CALIB = {"mean_deg_60": 0.3, "max_deg_60": 0.5, "orientation_deg": 0.1}

@@ -9,6 +9,8 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import math
+import re
 import sys
 import time
 
@@ -104,6 +106,32 @@ def _build_parser():
     li.add_argument("--no-track", action="store_true", help="independent frames (no identities, no smoothing)")
     li.add_argument("-o", "--output", required=True, metavar="LIGHTS.jsonl")
     li.set_defaults(func=_cmd_lights)
+
+    ca = sub.add_parser("calibrate", help="fisheye lens calibration from checkerboard images",
+                        description="Checkerboard calibration with cv2.fisheye (Kannala-Brandt) or cv2.omnidir "
+                                    "(Mei, beyond 180 degrees). Views without a board are skipped, views that make "
+                                    "the problem ill-conditioned are dropped and the calibration retried; the RMS "
+                                    "and per-view reprojection errors are printed.")
+    ca.add_argument("images", nargs="+", metavar="IMAGES")
+    ca.add_argument("-o", "--output", required=True, metavar="LENS.yaml")
+    ca.add_argument("--model", default="fisheye", choices=("fisheye", "omnidir"))
+    ca.add_argument("--board", default="9x6", metavar="COLSxROWS", help="inner corners (default 9x6)")
+    ca.add_argument("--square", type=float, default=0.03, metavar="METRES", help="square size (default 0.03)")
+    ca.set_defaults(func=_cmd_calibrate)
+
+    co = sub.add_parser("calibrate-orientation", help="set R in a lens file from lights at known directions",
+                        description="Detect the lights in probe frames in which lights stand at known scene "
+                                    "directions, match them, and fit the rotation probe -> scene (Kabsch). KNOWN "
+                                    "is a lights.jsonl (spec 3.2) with, per probe frame, the true lights: "
+                                    "'directional' (direction from the object) or 'point' (with --center).")
+    co.add_argument("calib", metavar="LENS.yaml")
+    co.add_argument("--probe", required=True, metavar="PROBE", help="probe image, sequence or video")
+    co.add_argument("--known", required=True, metavar="KNOWN.jsonl")
+    co.add_argument("--center", type=float, nargs=3, metavar=("X", "Y", "Z"),
+                    help="the object's centre (scene frame, metres) for point lights in KNOWN")
+    co.add_argument("--probe-color", default="srgb", choices=("srgb", "linear"))
+    co.add_argument("-o", "--output", metavar="OUT.yaml", help="default: update LENS.yaml in place")
+    co.set_defaults(func=_cmd_orientation)
 
     d = sub.add_parser("demo", help="composite the shipped sample (samples/statue) into demo.mp4",
                        description="vidcomp composite on the shipped sample scene, with no other arguments.")
@@ -244,6 +272,90 @@ def _cmd_lights(args):
     n = sum(len(f) for f in frames)
     log.info("%s: %d frames, %d lights (%.1f per frame), %.1f ms per frame", args.output, len(frames), n,
              n / len(frames), 1e3 * (time.perf_counter() - t0) / len(frames))
+    return 0
+
+
+def _cmd_calibrate(args):
+    import cv2
+    from .probe import save_lens
+    from .probe.calibrate import calibrate
+    m = re.fullmatch(r"(\d+)x(\d+)", args.board)
+    if not m or int(m.group(1)) < 2 or int(m.group(2)) < 2:
+        raise InputError("--board", f"must be COLSxROWS inner corners like 9x6, got {args.board!r}")
+    if not args.square > 0:
+        raise InputError("--square", f"must be positive, got {args.square}")
+    images = []
+    for p in args.images:
+        img = cv2.imread(p, cv2.IMREAD_GRAYSCALE)
+        if img is None:
+            raise InputError(p, "cannot read image")
+        images.append(img)
+    res = calibrate(images, args.images, model=args.model, board=(int(m.group(1)), int(m.group(2))),
+                    square=args.square)
+    for name, why in res.skipped.items():
+        log.warning("%s: skipped: %s", name, why)
+    for name, e in res.per_view.items():
+        log.info("%s: %.3f px", name, e)
+    save_lens(args.output, res.lens, extra={"rms_px": res.rms, "views_used": len(res.per_view)})
+    log.info("%s: %s model, RMS reprojection error %.3f px over %d views (%d skipped)", args.output, args.model,
+             res.rms, len(res.per_view), len(res.skipped))
+    return 0
+
+
+def _cmd_orientation(args):
+    import itertools
+    from .lights import DirectionalLight, PointLight, load_lights_jsonl
+    from .probe import detect_sequence, load_lens, save_lens
+    from .probe.calibrate import fit_rotation
+    lens = load_lens(args.calib)
+    lens.R = np.eye(3)  # detect in the probe's own frame
+    known = load_lights_jsonl(args.known)
+    pairs_p, pairs_s = [], []
+    for i, dets, _ in detect_sequence(args.probe, lens, color=args.probe_color, track=False):
+        if i >= len(known):
+            break
+        truth = []
+        for light in known[i]:
+            if isinstance(light, DirectionalLight):
+                truth.append(light.direction)
+            elif isinstance(light, PointLight):
+                if args.center is None:
+                    raise InputError(args.known, "point lights need --center (the object's centre)")
+                v = light.position - np.asarray(args.center)
+                truth.append(v / np.linalg.norm(v))
+        if not truth:
+            continue
+        if len(dets) < len(truth):
+            raise InputError(args.probe, f"frame {i}: {len(dets)} lights detected, {len(truth)} known")
+        if len(truth) > 6:
+            raise InputError(args.known, f"frame {i}: at most 6 known lights per frame (matching is exhaustive)")
+        found = [d.direction for d in dets[:len(truth)]]
+        pairs_p.append(found)
+        pairs_s.append(truth)
+    if not pairs_p:
+        raise InputError(args.known, "no frame with known lights")
+    # match detections to known lights: the permutation per frame with the smallest rotation residual
+    n_perms = int(np.prod([math.factorial(len(f)) for f in pairs_p], dtype=float))
+    if n_perms > 5000:
+        raise InputError(args.known, f"{n_perms} ways to match the detections to the known lights: "
+                                     "use fewer lights per frame (one or two) and more frames")
+    best = None
+    for perms in itertools.product(*[list(itertools.permutations(range(len(f)))) for f in pairs_p]):
+        a = np.concatenate([np.asarray(f)[list(pm)] for f, pm in zip(pairs_p, perms)])
+        b = np.concatenate([np.asarray(t) for t in pairs_s])
+        try:
+            R, res = fit_rotation(a, b)
+        except ValueError:
+            continue
+        if best is None or res.mean() < best[1].mean():
+            best = (R, res)
+    if best is None:
+        raise InputError(args.known, "the known directions are all parallel: R is not determined")
+    lens = load_lens(args.calib)
+    lens.R = best[0]
+    save_lens(args.output or args.calib, lens)
+    log.info("%s: R fitted from %d lights, residual mean %.3f deg, max %.3f deg", args.output or args.calib,
+             len(best[1]), best[1].mean(), best[1].max())
     return 0
 
 

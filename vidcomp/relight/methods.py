@@ -79,8 +79,7 @@ def expand_lights(dataset, lights):
         if isinstance(light, AreaLight):
             out.extend(light.samples(dataset.center, dataset.triangulation.spacing))
         elif isinstance(light, EnvironmentLight):
-            raise InputError(light.image, "environment lights need the fisheye radiance-map stage, "
-                                          "which this version does not have yet")
+            continue  # pre-integrated separately (environment.py)
         elif isinstance(light, (PointLight, DirectionalLight)):
             out.append(light)
         else:
@@ -218,11 +217,24 @@ def relight(dataset, lights, *, method: str = "auto", tolerance: float = AUTO_TO
     """
     validate_method(method)
     pts = expand_lights(dataset, lights)
-    cout = _output_channels(dataset, pts)
+    envs = [l for l in lights if isinstance(l, EnvironmentLight)]
+    cout = 3 if envs else _output_channels(dataset, pts)
     h, w = dataset.height, dataset.width
+    env_img = None
+    env_notes = []
+    if envs:
+        from .environment import environment_coefficients
+        env_img = np.zeros((h, w, cout), np.float32)
+        for env in envs:
+            idx, coef, outside = environment_coefficients(dataset, env, cout)
+            env_img += superpose(dataset.images, idx, coef)
+            if outside > 0.01:
+                env_notes.append(f"{100 * outside:.0f}% of the environment's energy ({env.image}) comes from "
+                                 f"outside the sampled region: projected onto its edge")
     if not pts:
-        out = np.zeros((h, w, cout), np.float32)
-        info = RelightInfo("nearest" if method == "auto" else method)
+        out = env_img if env_img is not None else np.zeros((h, w, cout), np.float32)
+        info = RelightInfo("barycentric" if envs and method == "auto" else
+                           ("nearest" if method == "auto" else method), notes=env_notes)
         return (out, info) if return_info else out
     la = _light_arrays(dataset, pts, cout)
     info = RelightInfo(method, light_outside=la["outside"])
@@ -237,6 +249,9 @@ def relight(dataset, lights, *, method: str = "auto", tolerance: float = AUTO_TO
         method = _choose(dataset, la, tolerance, info)
         info.method = method
     out, flags = _run(dataset, la, method)
+    if env_img is not None:
+        out += env_img
+        info.notes.extend(env_notes)
     info.flags = flags
     if flags is not None:
         for bit, what in ((NO_DEPTH, "have no depth (fixed-distance weights used)"),
