@@ -121,7 +121,6 @@ class LightDetector:
         list of Detection (directions in the scene frame), brightest first
         """
         import cv2
-        from skimage.feature import peak_local_max
         from skimage.segmentation import watershed
         h, w = frame.shape[:2]
         m = self._prepare(h, w)
@@ -142,8 +141,15 @@ class LightDetector:
         thr = max(med + self.k_mad * max(mad, 1e-6 * max(peak, 1e-12)), self.peak_fraction * peak)
         if peak <= thr or peak <= 0:
             return []
-        fg = (smooth > thr) & inside
-        n, labels, stats, _ = cv2.connectedComponentsWithStats(fg.astype(np.uint8), connectivity=8)
+        fg = ((smooth > thr) & inside).astype(np.uint8)
+        # label on the bounding box of the foreground only (lights cover a sliver of the frame)
+        pts = cv2.findNonZero(fg)
+        bx, by, bw_, bh_ = cv2.boundingRect(pts)
+        n, sub_labels, stats, _ = cv2.connectedComponentsWithStats(fg[by:by + bh_, bx:bx + bw_], connectivity=8)
+        stats[:, 0] += bx
+        stats[:, 1] += by
+        labels = np.zeros((h, w), np.int32)
+        labels[by:by + bh_, bx:bx + bw_] = sub_labels
         sep_px = max(1, int(round(self.min_separation_deg / m["deg_per_px"])))
         out = []
         for lab in range(1, n):
@@ -161,9 +167,11 @@ class LightDetector:
             if diameter_deg > self.extended_deg and not sat:
                 out.extend(self._extended(frame, lum, comp, (ys, xs), bgv, m))
                 continue
-            sm = np.where(comp, smooth[ys:ye, xs:xe], 0)
-            peaks = _distinct_peaks(sm, peak_local_max(sm, min_distance=max(1, sep_px // 2), threshold_abs=thr,
-                                                       exclude_border=False))
+            sm = np.where(comp, smooth[ys:ye, xs:xe], 0).astype(np.float32)
+            r = max(1, sep_px // 2)
+            dil = cv2.dilate(sm, cv2.getStructuringElement(cv2.MORPH_RECT, (2 * r + 1, 2 * r + 1)))
+            cand = np.argwhere((sm >= dil) & (sm > thr))
+            peaks = _distinct_peaks(sm, cand) if len(cand) > 1 else cand
             if len(peaks) > 1 and not sat:
                 markers = np.zeros(comp.shape, np.int32)
                 for k, (py, px) in enumerate(peaks, 1):
@@ -197,7 +205,7 @@ class LightDetector:
             glow = self._from_glow(frame, lum, X, Y, cu, cv_, bgv, clipped[yy, xx], m)
             if glow is not None:
                 inten = glow
-        direction = self.lens.to_scene(self.lens.unproject(np.array([cu, cv_])))
+        direction = self.lens.to_scene(_bilinear(m["dirs"], cu, cv_))
         return Detection((cu, cv_), direction / np.linalg.norm(direction), np.asarray(inten, np.float64), sat,
                          False, int(len(Y)))
 
@@ -256,3 +264,16 @@ def _distinct_peaks(img, peaks, dip=0.8):
         if separate:
             kept.append(p)
     return np.array(kept).reshape(-1, 2)
+
+
+def _bilinear(grid, x, y):
+    """Bilinear interpolation of an (H, W, 3) map at (x, y), renormalised: the lens's direction there."""
+    h, w = grid.shape[:2]
+    x0 = min(max(int(math.floor(x)), 0), w - 2)
+    y0 = min(max(int(math.floor(y)), 0), h - 2)
+    fx, fy = x - x0, y - y0
+    g = grid[y0:y0 + 2, x0:x0 + 2]
+    d = (g[0, 0] * (1 - fx) + g[0, 1] * fx) * (1 - fy) + (g[1, 0] * (1 - fx) + g[1, 1] * fx) * fy
+    if not np.all(np.isfinite(d)):
+        return np.full(3, np.nan)
+    return d / np.linalg.norm(d)

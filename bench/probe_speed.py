@@ -1,0 +1,39 @@
+"""Light detection time per 640x640 probe frame, on one core, as a ratio to cv2.GaussianBlur of the same frame.
+
+Frames: 8 lights with glow on a dim environment, noise, black border (the
+synthetic probe of the tests).  Target: under 5 ms per frame.
+
+    python bench/probe_speed.py
+"""
+
+import cv2
+import numpy as np
+from _common import machine, timeit
+
+from vidcomp.probe.detect import LightDetector
+from vidcomp.probe.synthetic import fisheye_lens, render_probe
+
+
+def main():
+    cv2.setNumThreads(1)
+    import numba
+    numba.set_num_threads(1)
+    print(f"# probe detection ({machine()}; one core: cv2.setNumThreads(1))\n")
+    print("| lights | model | detect ms (median +- half range) | GaussianBlur ms | x blur |")
+    print("|---|---|---|---|---|")
+    rng = np.random.default_rng(0)
+    for model in ("fisheye", "omnidir"):
+        lens = fisheye_lens(size=640, model=model)
+        det = LightDetector(lens)
+        for n in (0, 1, 8):
+            dirs = [d / np.linalg.norm(d) for d in rng.normal(size=(n, 3)) + [0, 0, 1.5]]
+            frame = render_probe(lens, [(d, 1.0) for d in dirs], rng=rng)
+            det.detect(frame)
+            t, s = timeit(lambda: det.detect(frame), repeat=15)
+            lum = frame[..., 1].copy()
+            tb, _ = timeit(lambda: cv2.GaussianBlur(lum, (0, 0), det.sigma), repeat=15)
+            print(f"| {n} | {model} | {1e3 * t:.2f} +- {1e3 * s:.2f} | {1e3 * tb:.2f} | {t / tb:.1f} |", flush=True)
+
+
+if __name__ == "__main__":
+    main()
