@@ -247,6 +247,43 @@ def write_video(root, w, h, n, spp):
     print(file=sys.stderr)
 
 
+PROBE_R = np.array([[1.0, 0, 0], [0, 0, -1.0], [0, 1.0, 0]])  # probe looks up: its z is the scene's -y
+PROBE_EXPOSURE = 0.01   # linear probe value = radiance x this (8-bit sRGB frames, the key light clipped)
+
+
+def probe_lens():
+    """The sample's probe lens: a 190-degree Kannala-Brandt fisheye, 256x256, looking up (calib/statue_probe.yaml)."""
+    from vidcomp.probe.synthetic import fisheye_lens
+    lens = fisheye_lens(size=256)
+    lens.R = PROBE_R
+    return lens
+
+
+def write_probe(root, frames_lights):
+    """Fisheye radiance maps at the object's place for each video frame (8-bit sRGB PNG, as a camera records).
+
+    Mitsuba has no fisheye sensor, so the probe is the analytic model of
+    vidcomp.probe.synthetic: each light a Gaussian lobe (1.5 deg: the lens glare around it) integrating to
+    its intensity, a dim sky, sensor noise.  Gain back to dataset units:
+    ``--probe-gain 100`` (1 / PROBE_EXPOSURE).
+    """
+    from vidcomp.composite import encode_u8
+    from vidcomp.probe.synthetic import render_probe
+    lens = probe_lens()
+    (root / "probe").mkdir(parents=True, exist_ok=True)
+    for i, lights in enumerate(frames_lights):
+        ls = []
+        for l in lights:
+            d = np.asarray(l["position"], float) - CENTER
+            ls.append((PROBE_R.T @ (d / np.linalg.norm(d)), np.asarray(l["intensity"], float)))
+        lin = render_probe(lens, ls, rng=np.random.default_rng(i), spread_deg=1.5, ambient=0.2,
+                           noise=0.02) * PROBE_EXPOSURE
+        img = encode_u8(lin, "srgb")
+        write_image(root / "probe" / f"{i:04d}.png", img.astype(np.float32) / 255.0, pixel_format="uint8",
+                    transfer="linear")
+    return lens
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("-o", "--output", default=str(HERE / "statue"))
@@ -281,7 +318,10 @@ def main(argv=None):
         print("truth", name)
     if args.video_frames:
         write_video(out / "video", w, h, args.video_frames, args.truth_spp)
-    meta = {"generator": "samples/generate.py", "video_frames": args.video_frames, "step_deg": args.step, "spp": args.spp,
+        write_probe(out / "video", video_lights(args.video_frames))
+    meta = {"generator": "samples/generate.py", "video_frames": args.video_frames,
+            "probe": {"calib": "calib/statue_probe.yaml", "exposure": PROBE_EXPOSURE,
+                      "probe_gain": 1.0 / PROBE_EXPOSURE}, "step_deg": args.step, "spp": args.spp,
             "truth_spp": args.truth_spp, "unit_intensity": UNIT_INTENSITY, "hole_deg": HOLE}
     (out / "sample.json").write_text(json.dumps(meta, indent=1))
 

@@ -137,6 +137,9 @@ def _build_parser():
                        description="vidcomp composite on the shipped sample scene, with no other arguments.")
     d.add_argument("-o", "--output", default="demo.mp4", metavar="OUT", help="default demo.mp4")
     d.add_argument("--method", default="auto", choices=METHODS)
+    d.add_argument("--probe", action="store_true",
+                   help="take the lights from the sample's fisheye probe video (vidcomp lights) instead of "
+                        "its lights.jsonl")
     d.set_defaults(func=_cmd_demo)
 
     k = sub.add_parser("pack", help="write a memory-mapped store for fast, low-memory relighting",
@@ -365,7 +368,13 @@ def _cmd_demo(args):
     if not (sample / "dataset" / "dataset.json").is_file():
         raise InputError(sample, "the shipped sample is not here (vidcomp demo runs from a source checkout)")
     argv = ["composite", "--dataset", str(sample / "dataset"), "--video", str(sample / "video" / "frames" / "%04d.png"),
-            "--lights", str(sample / "video" / "lights.jsonl"), "--method", args.method, "-o", args.output]
+            "--method", args.method, "-o", args.output]
+    if args.probe:
+        meta = json.loads((sample / "sample.json").read_text())["probe"]
+        argv += ["--probe", str(sample / "video" / "probe" / "%04d.png"), "--calib",
+                 str(sample.parent.parent / meta["calib"]), "--probe-gain", str(meta["probe_gain"])]
+    else:
+        argv += ["--lights", str(sample / "video" / "lights.jsonl")]
     ns = _build_parser().parse_args(argv)
     ns.quiet, ns.debug = args.quiet, args.debug
     return _cmd_composite(ns)

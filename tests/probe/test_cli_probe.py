@@ -75,3 +75,18 @@ def test_lights_errors(tmp_path, capsys):
     assert main(["lights", str(tmp_path / "white.png"), "--calib", str(tmp_path / "lens.yaml"), "-o",
                  str(tmp_path / "w.jsonl")]) == 0
     assert "saturated" in capsys.readouterr().err
+
+
+def test_sample_probe_composite_matches_the_lights_file(tmp_path):
+    """The shipped probe video (8-bit, key light clipped) drives the composite close to the true lights."""
+    a, b = tmp_path / "a", tmp_path / "b"
+    a.mkdir(), b.mkdir()
+    assert main(["demo", "--probe", "--method", "barycentric", "-o", str(a / "%04d.png")]) == 0
+    assert main(["demo", "--method", "barycentric", "-o", str(b / "%04d.png")]) == 0
+    fa, fb = list(open_source(str(a / "%04d.png"))), list(open_source(str(b / "%04d.png")))
+    diff = np.mean([np.abs(x.astype(int) - y.astype(int)).mean() for x, y in zip(fa, fb)])
+    assert len(fa) == 24 and diff < PROBE_SAMPLE_LEVELS, diff
+
+
+# measured 1.0 gray level (mean over all pixels and frames): the clipped key light's glow fit is 3-15% low
+PROBE_SAMPLE_LEVELS = 3.0
