@@ -163,3 +163,44 @@ def test_streaming_from_a_pipe_written_by_another_process(tmp_path):
         if "dropped" in line:
             dropped = int(line.split("frames dropped")[0].split(",")[-1])
     assert n + dropped == 24 and n > 0
+
+
+def test_ctrl_c_leaves_a_playable_file(tmp_path):
+    """SIGINT mid-run: exit 130, the output holds the frames done and decodes; no partial file is left."""
+    import av
+    import signal
+    import time
+    frames = list(open_source(FRAMES))
+    n = 3000
+    video = tmp_path / "long.mkv"
+    c = av.open(str(video), "w")
+    s = c.add_stream("libx264", rate=24)
+    s.width, s.height, s.pix_fmt = 128, 96, "yuv420p"
+    s.options = {"preset": "ultrafast"}
+    for i in range(n):
+        for p in s.encode(av.VideoFrame.from_ndarray(frames[i % len(frames)], format="rgb24")):
+            c.mux(p)
+    for p in s.encode():
+        c.mux(p)
+    c.close()
+    lines = (SAMPLE / "video" / "lights.jsonl").read_text().splitlines()
+    with open(tmp_path / "l.jsonl", "w") as f:
+        for i in range(n):
+            d = json.loads(lines[i % len(lines)])
+            d["frame"] = i
+            f.write(json.dumps(d) + "\n")
+    out = tmp_path / "out.mp4"
+    proc = subprocess.Popen([sys.executable, "-m", "vidcomp", "composite", "--dataset", str(SAMPLE / "dataset"),
+                             "--video", str(video), "--lights", str(tmp_path / "l.jsonl"), "--method", "barycentric",
+                             "--no-progress", "-o", str(out)], stderr=subprocess.PIPE, text=True)
+    part = tmp_path / ".out.part.mp4"
+    deadline = time.time() + 60
+    while not part.exists() and time.time() < deadline:
+        time.sleep(0.05)
+    time.sleep(1.0)
+    proc.send_signal(signal.SIGINT)
+    err = proc.communicate(timeout=60)[1]
+    assert proc.returncode == 130, err
+    got = list(open_source(str(out)))
+    assert 0 < len(got) < n and "interrupted" in err
+    assert not part.exists()
