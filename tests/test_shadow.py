@@ -78,3 +78,26 @@ def test_feather_ramp():
     mask[10:20, 10:20] = True
     a = feather(mask)
     assert a[15, 15] == 1 and a[0, 0] == 0 and 0 < a[10, 15] < 1 and 0 < a[9, 15] < a[10, 15]
+
+
+@pytest.mark.parametrize("transfer", ["srgb", "linear"])
+def test_fused_kernel_matches_the_reference(transfer):
+    from vidcomp.composite import composite_fused
+    rng = np.random.default_rng(4)
+    frame = rng.integers(0, 256, (30, 40, 3), dtype=np.uint8)
+    obj = rng.random((30, 40, 3)).astype(np.float32) * 1.5
+    bg = rng.random((30, 40, 3)).astype(np.float32)
+    bg[:5] = 0.0
+    obj[:3] = 0.0
+    mask = np.zeros((30, 40), bool)
+    mask[10:20, 10:25] = True
+    alpha = feather(mask)
+    region = np.ones((30, 40), bool)
+    region[25:] = False
+    ref = composite_frame(frame, obj, shadow_ratio(obj, bg, 0.01), alpha, region, transfer=transfer)
+    got = composite_fused(frame, obj, bg, 0.01, alpha, region, transfer=transfer)
+    assert np.abs(got.astype(int) - ref.astype(int)).max() <= 1          # float order: at most one level
+    assert np.mean(got != ref) < 0.01
+    assert np.array_equal(got[~region], frame[~region])
+    same = composite_fused(frame, bg, bg, 0.01, np.zeros_like(alpha), region, transfer=transfer)
+    assert np.array_equal(same, frame)                                    # P = 1, no object: unchanged

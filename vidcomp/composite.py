@@ -12,11 +12,12 @@ regions; the encoded input values everywhere else.
 
 from __future__ import annotations
 
+import numba as nb
 import numpy as np
 
 from .colour import eotf_inverse_sRGB, eotf_sRGB
 
-__all__ = ["feather", "composite_frame", "encode_u8", "decode_u8"]
+__all__ = ["feather", "composite_frame", "composite_fused", "encode_u8", "decode_u8"]
 
 FEATHER_SIGMA = 0.8  # pixels: the mask edge becomes a ~2-pixel ramp, below any visible seam
 
@@ -66,4 +67,66 @@ def composite_frame(frame_u8, obj, P, alpha, region, *, transfer: str = "srgb"):
     a = alpha[ys, xs, None]
     c = a * obj[ys, xs] + (1.0 - a) * f * P[ys, xs]
     out[ys, xs] = encode_u8(c, transfer)
+    return out
+
+
+def _tables(transfer):
+    """(decode table (256,), rounding thresholds (255,)) for 8-bit values with ``transfer``.
+
+    ``thresholds[k]`` is the linear value of the encoded midpoint (k + 0.5) / 255, so
+    counting the thresholds below a linear value rounds it in the encoded domain exactly.
+    """
+    codes = np.arange(256, dtype=np.float64) / 255.0
+    mids = (np.arange(255, dtype=np.float64) + 0.5) / 255.0
+    if transfer == "srgb":
+        return eotf_sRGB(codes).astype(np.float32), eotf_sRGB(mids).astype(np.float32)
+    return codes.astype(np.float32), mids.astype(np.float32)
+
+
+_TABLES = {t: _tables(t) for t in ("srgb", "linear")}
+
+
+@nb.njit(parallel=True, cache=True, error_model="numpy")
+def _fused(frame, obj, bg, alpha, region, k2, pmax, dec, thr, out):
+    h, w, _ = frame.shape
+    for y in nb.prange(h):
+        for x in range(w):
+            if not region[y, x]:
+                for c in range(3):
+                    out[y, x, c] = frame[y, x, c]
+                continue
+            a = alpha[y, x]
+            for c in range(3):
+                o = obj[y, x, c]
+                b = bg[y, x, c]
+                p = (o * b + k2) / (b * b + k2)
+                p = min(max(p, np.float32(0.0)), pmax)
+                v = a * o + (np.float32(1.0) - a) * dec[frame[y, x, c]] * p
+                lo, hi = 0, 255  # number of thresholds below v (binary search)
+                while lo < hi:
+                    mid = (lo + hi) >> 1
+                    if thr[mid] < v:
+                        lo = mid + 1
+                    else:
+                        hi = mid
+                out[y, x, c] = lo
+
+
+def composite_fused(frame_u8, obj, bg, noise, alpha, region, *, transfer="srgb", out=None):
+    """Shadow ratio and composite in one pass (the pipeline's hot loop); same result as
+    ``composite_frame(frame, obj, shadow_ratio(obj, bg, noise), alpha, region)``.
+
+    Parameters
+    ----------
+    frame_u8 : (H, W, 3) uint8;  obj, bg : (H, W, 3) float32 linear (object / background relit)
+    noise : float, the background's noise floor;  alpha : (H, W) float32;  region : (H, W) bool
+    """
+    from .shadow import NOISE_SIGMAS, P_MAX
+    dec, thr = _TABLES[transfer]
+    if out is None:
+        out = np.empty_like(frame_u8)
+    k2 = np.float32((NOISE_SIGMAS * max(float(noise), 1e-12)) ** 2)
+    _fused(np.ascontiguousarray(frame_u8), np.ascontiguousarray(obj, np.float32),
+           np.ascontiguousarray(bg, np.float32), np.ascontiguousarray(alpha, np.float32),
+           np.ascontiguousarray(region), k2, np.float32(P_MAX), dec, thr, out)
     return out

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .composite import composite_frame, feather
+from .composite import composite_fused, feather
 from .errors import InputError
 from .relight import relight
 from .shadow import active_region, estimate_noise, shadow_ratio
@@ -73,8 +73,8 @@ class Compositor:
             votes += d > 3 * self.noise
         return votes > 0.9 * n
 
-    def layers(self, lights):
-        """(relit object, P) for a frame's lights, reused while the lights do not change."""
+    def relit(self, lights):
+        """(relit object, relit background) for a frame's lights, reused while the lights do not change."""
         key = _lights_key(lights)
         if key != self._key:
             obj, info = relight(self.ds, lights, method=self.method, tolerance=self.tolerance, return_info=True)
@@ -88,15 +88,21 @@ class Compositor:
                 obj = np.repeat(obj, 3, axis=2)
             if bg.shape[2] == 1:
                 bg = np.repeat(bg, 3, axis=2)
-            self._cached = (obj, shadow_ratio(obj, bg, self.noise))
+            self._cached = (obj, bg)
             self._key = key
             self.recomputed += 1
             self.last_method = info.method
         return self._cached
 
+    def layers(self, lights):
+        """(relit object, P) for a frame's lights."""
+        obj, bg = self.relit(lights)
+        return obj, shadow_ratio(obj, bg, self.noise)
+
     def frame(self, frame_u8, lights, *, transfer="srgb"):
-        obj, P = self.layers(lights)
-        return composite_frame(frame_u8, obj, P, self.alpha, self.region, transfer=transfer)
+        """The composited frame, (H, W, 3) uint8 encoded like the input."""
+        obj, bg = self.relit(lights)
+        return composite_fused(frame_u8, obj, bg, self.noise, self.alpha, self.region, transfer=transfer)
 
 
 @dataclass
