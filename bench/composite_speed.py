@@ -30,7 +30,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from relight_speed import build  # noqa: E402
 
 import vidcomp as vc  # noqa: E402
-from vidcomp.composite import encode_u8  # noqa: E402
+from vidcomp.composite import composite_fused, encode_u8  # noqa: E402
 from vidcomp.io.video import VideoSource, open_sink, open_source  # noqa: E402
 from vidcomp.pipeline import Compositor, composite_video  # noqa: E402
 from vidcomp.synthetic import angles_to_dirs  # noqa: E402
@@ -101,9 +101,9 @@ def main():
             for i, f in enumerate(frames):
                 t = time.perf_counter()
                 comp._key = None
-                obj, P = comp.layers(lights[i])
+                obj, bgi = comp.relit(lights[i])
                 t1 = time.perf_counter()
-                out = vc.composite.composite_frame(f, obj, P, comp.alpha, comp.region)
+                out = composite_fused(f, obj, bgi, comp.noise, comp.alpha, comp.region)
                 t2 = time.perf_counter()
                 sink.write(out)
                 t3 = time.perf_counter()

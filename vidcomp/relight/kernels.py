@@ -64,34 +64,35 @@ def _f16_row(bits, buf):
 
 
 @nb.njit(parallel=True, cache=True)
-def _superpose_f16(stack, idx, coef, out):
-    h, w, cout = out.shape
-    cin = stack.shape[3]
+def _superpose_f16(stack, idx, ctile, out):
+    """``ctile`` (K, W * C): each image's coefficients tiled along a row, so the inner loop is a plain FMA."""
+    h, w, c = out.shape
     k = idx.shape[0]
+    n = w * c
     for y in nb.prange(h):
-        buf = np.empty(w * cin, np.float32)
-        acc = np.zeros(w * cout, np.float32)
+        buf = np.empty(n, np.float32)
+        acc = np.zeros(n, np.float32)
         for j in range(k):
-            vals = _f16_row(stack[idx[j], y].reshape(w * cin), buf)
-            for x in range(w):
-                for c in range(cout):
-                    acc[x * cout + c] += coef[j, c] * vals[x * cin + (c if cin > 1 else 0)]
-        out[y] = acc.reshape(w, cout)
+            vals = _f16_row(stack[idx[j], y].reshape(n), buf)
+            cj = ctile[j]
+            for i in range(n):
+                acc[i] += cj[i] * vals[i]
+        out[y] = acc.reshape(w, c)
 
 
 @nb.njit(parallel=True, cache=True)
-def _superpose_f32(stack, idx, coef, out):
-    h, w, cout = out.shape
-    cin = stack.shape[3]
+def _superpose_f32(stack, idx, ctile, out):
+    h, w, c = out.shape
     k = idx.shape[0]
+    n = w * c
     for y in nb.prange(h):
-        acc = np.zeros(w * cout, np.float32)
+        acc = np.zeros(n, np.float32)
         for j in range(k):
-            vals = stack[idx[j], y].reshape(w * cin)
-            for x in range(w):
-                for c in range(cout):
-                    acc[x * cout + c] += coef[j, c] * vals[x * cin + (c if cin > 1 else 0)]
-        out[y] = acc.reshape(w, cout)
+            vals = stack[idx[j], y].reshape(n)
+            cj = ctile[j]
+            for i in range(n):
+                acc[i] += cj[i] * vals[i]
+        out[y] = acc.reshape(w, c)
 
 
 def superpose(stack, idx, coef, out=None):
@@ -115,10 +116,14 @@ def superpose(stack, idx, coef, out=None):
     if len(idx) == 0:
         out[...] = 0.0
         return out
-    if stack.dtype == np.uint16:
-        _superpose_f16(stack, idx, coef, out)
-    else:
-        _superpose_f32(stack, idx, coef.astype(np.float32), out)
+    cin, cout = stack.shape[3], coef.shape[1]
+    if cin != cout:  # a grey dataset under coloured light: one pass per output channel
+        for c in range(cout):
+            out[..., c:c + 1] = superpose(stack, idx, coef[:, c:c + 1])
+        return out
+    ctile = np.ascontiguousarray(np.tile(coef, (1, w)))
+    kernel = _superpose_f16 if stack.dtype == np.uint16 else _superpose_f32
+    kernel(stack, idx, ctile, out)
     return out
 
 
