@@ -84,11 +84,22 @@ def _tables(transfer):
 
 
 _TABLES = {t: _tables(t) for t in ("srgb", "linear")}
+_BINS = 8192  # linear [0, 1] in this many bins; each bin spans under one 8-bit code (sRGB slope <= 12.92)
+
+
+def _start_codes(thr):
+    """For each linear bin, the code of its low end: the search then steps up at most once or twice."""
+    lo = np.arange(_BINS, dtype=np.float64) / _BINS
+    return np.searchsorted(thr.astype(np.float64), lo, side="left").astype(np.int32)
+
+
+_START = {t: _start_codes(_TABLES[t][1]) for t in _TABLES}
 
 
 @nb.njit(parallel=True, cache=True, error_model="numpy")
-def _fused(frame, obj, bg, alpha, region, k2, pmax, dec, thr, out):
+def _fused(frame, obj, bg, alpha, region, k2, pmax, dec, thr, start, out):
     h, w, _ = frame.shape
+    nbins = start.shape[0]
     for y in nb.prange(h):
         for x in range(w):
             if not region[y, x]:
@@ -102,14 +113,16 @@ def _fused(frame, obj, bg, alpha, region, k2, pmax, dec, thr, out):
                 p = (o * b + k2) / (b * b + k2)
                 p = min(max(p, np.float32(0.0)), pmax)
                 v = a * o + (np.float32(1.0) - a) * dec[frame[y, x, c]] * p
-                lo, hi = 0, 255  # number of thresholds below v (binary search)
-                while lo < hi:
-                    mid = (lo + hi) >> 1
-                    if thr[mid] < v:
-                        lo = mid + 1
-                    else:
-                        hi = mid
-                out[y, x, c] = lo
+                # the number of thresholds below v: start from the bin's code, step up (exact rounding)
+                if v >= np.float32(1.0):
+                    code = 255
+                elif v <= np.float32(0.0):
+                    code = 0
+                else:
+                    code = start[int(v * nbins)]
+                    while code < 255 and thr[code] < v:
+                        code += 1
+                out[y, x, c] = code
 
 
 def composite_fused(frame_u8, obj, bg, noise, alpha, region, *, transfer="srgb", out=None):
@@ -128,5 +141,5 @@ def composite_fused(frame_u8, obj, bg, noise, alpha, region, *, transfer="srgb",
     k2 = np.float32((NOISE_SIGMAS * max(float(noise), 1e-12)) ** 2)
     _fused(np.ascontiguousarray(frame_u8), np.ascontiguousarray(obj, np.float32),
            np.ascontiguousarray(bg, np.float32), np.ascontiguousarray(alpha, np.float32),
-           np.ascontiguousarray(region), k2, np.float32(P_MAX), dec, thr, out)
+           np.ascontiguousarray(region), k2, np.float32(P_MAX), dec, thr, _START[transfer], out)
     return out
