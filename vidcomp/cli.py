@@ -220,6 +220,13 @@ def _cmd_composite(args):
     if (source.width, source.height) != (ds.width, ds.height):
         source.close()
         raise InputError(args.video, f"video is {source.width}x{source.height}, the dataset is {ds.width}x{ds.height}")
+    probe_fps = None
+    if args.probe is not None:
+        from .probe.frames import probe_fps as _probe_fps
+        probe_fps = _probe_fps(args.probe)
+    if probe_fps and not is_pattern(args.video) and abs(float(source.fps) - probe_fps) > 1e-3 * probe_fps:
+        log.warning("%s runs at %.3f frames/s, the probe %s at %.3f: frames are paired by index (--offset %d)",
+                    args.video, float(source.fps), args.probe, probe_fps, args.offset)
     if source.frames is not None and source.frames != len(frames_lights) - args.offset:
         log.warning("%s has %d frames, %s lights %d (offset %d): compositing the frames both cover",
                     args.video, source.frames, args.lights, len(frames_lights), args.offset)

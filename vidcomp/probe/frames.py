@@ -9,7 +9,7 @@ import numpy as np
 from ..colour import eotf_sRGB
 from ..errors import InputError
 
-__all__ = ["probe_frames"]
+__all__ = ["probe_frames", "probe_fps"]
 
 _FLOAT_EXT = (".exr", ".hdr", ".tif", ".tiff", ".pfm")
 _IMAGE_EXT = _FLOAT_EXT + (".png", ".jpg", ".jpeg", ".bmp")
@@ -67,3 +67,16 @@ def _decode(img, floaty, color, clipped=None):
         clipped = np.any(img >= 254.5 / 255.0, axis=2)
     lin = eotf_sRGB(img) if color == "srgb" else img.astype(np.float32)
     return lin, clipped
+
+
+def probe_fps(spec: str):
+    """The probe's frame rate, or None for images and image sequences (no rate of their own)."""
+    from ..io.video import is_pattern, open_source
+    spec = str(spec)
+    if is_pattern(spec) or os.path.splitext(spec)[1].lower() in _IMAGE_EXT:
+        return None
+    src = open_source(spec)
+    try:
+        return float(src.fps)
+    finally:
+        src.close()
