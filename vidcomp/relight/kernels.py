@@ -63,8 +63,20 @@ def _f16_row(bits, buf):
     return f
 
 
+def _row_values(row, buf):  # pragma: no cover - replaced by the overload below inside numba
+    return row
+
+
+@overload(_row_values, inline="always")
+def _row_values_impl(row, buf):
+    # chosen at compile time: float16 bits are decoded into buf, floats are used as they are
+    if isinstance(row.dtype, types.Integer):
+        return lambda row, buf: _f16_row(row, buf)
+    return lambda row, buf: row
+
+
 @nb.njit(parallel=True, cache=True)
-def _superpose_f16(stack, idx, ctile, out):
+def _superpose(stack, idx, ctile, out):
     """``ctile`` (K, W * C): each image's coefficients tiled along a row, so the inner loop is a plain FMA."""
     h, w, c = out.shape
     k = idx.shape[0]
@@ -73,22 +85,7 @@ def _superpose_f16(stack, idx, ctile, out):
         buf = np.empty(n, np.float32)
         acc = np.zeros(n, np.float32)
         for j in range(k):
-            vals = _f16_row(stack[idx[j], y].reshape(n), buf)
-            cj = ctile[j]
-            for i in range(n):
-                acc[i] += cj[i] * vals[i]
-        out[y] = acc.reshape(w, c)
-
-
-@nb.njit(parallel=True, cache=True)
-def _superpose_f32(stack, idx, ctile, out):
-    h, w, c = out.shape
-    k = idx.shape[0]
-    n = w * c
-    for y in nb.prange(h):
-        acc = np.zeros(n, np.float32)
-        for j in range(k):
-            vals = stack[idx[j], y].reshape(n)
+            vals = _row_values(stack[idx[j], y].reshape(n), buf)
             cj = ctile[j]
             for i in range(n):
                 acc[i] += cj[i] * vals[i]
@@ -122,8 +119,7 @@ def superpose(stack, idx, coef, out=None):
             out[..., c:c + 1] = superpose(stack, idx, coef[:, c:c + 1])
         return out
     ctile = np.ascontiguousarray(np.tile(coef, (1, w)))
-    kernel = _superpose_f16 if stack.dtype == np.uint16 else _superpose_f32
-    kernel(stack, idx, ctile, out)
+    _superpose(stack, idx, ctile, out)
     return out
 
 
