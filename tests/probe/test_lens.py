@@ -58,3 +58,15 @@ def test_yaml_errors(tmp_path, edit, match):
     p.write_text(edit(p.read_text()))
     with pytest.raises(InputError, match=match):
         load_lens(p)
+
+
+def test_image_circle_from_the_file(tmp_path):
+    lens = fisheye_lens(size=320)
+    lens.circle = ((160.0, 158.0), 150.0)
+    save_lens(tmp_path / "a.yaml", lens)
+    assert load_lens(tmp_path / "a.yaml").circle == ((160.0, 158.0), 150.0)
+    text = (tmp_path / "a.yaml").read_text()
+    start = text.index("circle_center")
+    end = text.index("circle_radius")
+    (tmp_path / "b.yaml").write_text(text[:start] + "circle_center: [ 161.0, 157.0 ]\n" + text[end:])
+    assert load_lens(tmp_path / "b.yaml").circle == ((161.0, 157.0), 150.0)

@@ -229,10 +229,11 @@ def load_lens(path) -> Lens:
         circle = None
         c, r = node("circle_center", required=False), node("circle_radius", required=False)
         if c is not None and r is not None:
-            cc = c.mat() if c.isMap() or c.isSeq() is False else None
-            if cc is None:
-                cc = np.array([c.at(0).real(), c.at(1).real()])
-            circle = ((float(np.ravel(cc)[0]), float(np.ravel(cc)[1])), float(r.real()))
+            # an opencv-matrix (what save_lens writes) or a plain [u, v] list
+            cc = np.ravel(c.mat()) if c.isMap() else np.array([c.at(0).real(), c.at(1).real()])
+            if cc.size != 2 or not np.all(np.isfinite(cc)) or not r.real() > 0:
+                raise InputError(path, "'circle_center' must be [u, v] and 'circle_radius' positive")
+            circle = ((float(cc[0]), float(cc[1])), float(r.real()))
     finally:
         fs.release()
     K = np.asarray(K, np.float64)
