@@ -204,3 +204,35 @@ def test_ctrl_c_leaves_a_playable_file(tmp_path):
     got = list(open_source(str(out)))
     assert 0 < len(got) < n and "interrupted" in err
     assert not part.exists()
+
+
+def test_mask_computed_when_absent():
+    """Without a mask the object is where the two datasets differ under (nearly) every light."""
+    from vidcomp.pipeline import Compositor
+    ds = vc.load_dataset(SAMPLE / "dataset")
+    bg = vc.load_dataset(ds.background)
+    truth = ds.mask.copy()
+    ds.mask = None
+    comp = Compositor(ds, bg, method="barycentric")
+    iou = (comp.mask & truth).sum() / (comp.mask | truth).sum()
+    assert iou > GOLDEN["computed_mask_iou"], iou
+
+
+def test_live_source_drops_to_latest_and_counts():
+    """A live source faster than processing: the oldest waiting frames are dropped and counted."""
+    import time
+    from fractions import Fraction
+
+    from vidcomp.io.video import Prefetcher, VideoSource
+
+    def gen():
+        for i in range(200):
+            yield np.full((4, 4, 3), i % 256, np.uint8)
+    pre = Prefetcher(VideoSource("live", 4, 4, Fraction(30), None, True, gen(), None), depth=2)
+    got = []
+    for f in pre:
+        got.append(int(f[0, 0, 0]))
+        time.sleep(0.002)
+    pre.close()
+    assert pre.dropped > 0 and len(got) + pre.dropped == 200
+    assert got == sorted(got) and got[-1] == 199   # order kept, the latest frame arrives
