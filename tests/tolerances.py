@@ -49,8 +49,9 @@ GOLDEN = {"threshold": 1, "fail_fraction": 0.001, "hard": 3,
           # composite against Mitsuba's render of the scene with the object, barycentric,
           # 12-degree sample (measured: see the session note), mean 8-bit levels
           "truth_object": 12.0, "truth_active": 6.0,
-          # mask computed from the two datasets against the renderer's mask (intersection over union)
-          "computed_mask_iou": 0.7}
+          # mask computed from the two datasets against the renderer's mask (intersection over
+          # union; measured 0.955: the silhouette's antialiased edge pixels are where they differ)
+          "computed_mask_iou": 0.9}
 
 # Light detection on synthetic probes (640x640, Gaussian lobes of 0.8 deg, noise
 # 0.002): measured mean 0.007 deg, max 0.009 deg (the targets are 0.5
