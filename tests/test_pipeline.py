@@ -236,3 +236,26 @@ def test_live_source_drops_to_latest_and_counts():
     pre.close()
     assert pre.dropped > 0 and len(got) + pre.dropped == 200
     assert got == sorted(got) and got[-1] == 199   # order kept, the latest frame arrives
+
+
+def test_background_matched_by_position_in_any_order(tmp_path):
+    """Spec 2: the background's lights are matched by position (1 mm), not by their order."""
+    import shutil
+    from vidcomp.pipeline import Compositor
+    d = tmp_path / "statue"
+    shutil.copytree(SAMPLE / "dataset", d / "dataset")
+    shutil.copytree(SAMPLE / "background", d / "background")
+    doc = json.loads((d / "background" / "dataset.json").read_text())
+    doc["lights"] = doc["lights"][::-1]
+    (d / "background" / "dataset.json").write_text(json.dumps(doc))
+    ds = vc.load_dataset(d / "dataset")
+    lights = load_lights_jsonl(LIGHTS)
+    frame = next(iter(open_source(FRAMES)))
+    got = Compositor(ds, vc.load_dataset(ds.background), method="barycentric").frame(frame, lights[0])
+    ref = Compositor(vc.load_dataset(SAMPLE / "dataset"), vc.load_dataset(SAMPLE / "background"),
+                     method="barycentric").frame(frame, lights[0])
+    assert np.abs(got.astype(int) - ref.astype(int)).max() <= 1
+    doc["lights"][3]["position"][0] += 0.01
+    (d / "background" / "dataset.json").write_text(json.dumps(doc))
+    with pytest.raises(vc.InputError, match=r"no light within 1 mm of the object dataset's lights\[\d+\]"):
+        Compositor(ds, vc.load_dataset(ds.background))

@@ -206,10 +206,6 @@ def _cmd_composite(args):
     if ds.background is None:
         raise InputError(Path(args.dataset) / "dataset.json", "has no 'background' dataset: compositing needs one")
     bg = load_dataset(ds.background)
-    if bg.images.shape[1:3] != ds.images.shape[1:3] or len(bg.positions) != len(ds.positions) or \
-            np.abs(bg.positions - ds.positions).max() > 1e-3:
-        raise InputError(ds.background / "dataset.json", "background lights differ from the object dataset's "
-                                                         "(same positions within 1 mm and same size needed)")
     active = None
     if args.active_region:
         a = read_image(args.active_region, raw=True)

@@ -8,6 +8,7 @@ stop) flushes the encoder so the output holds every finished frame and plays.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import sys
 import time
@@ -42,18 +43,29 @@ class Compositor:
     """
 
     def __init__(self, dataset, background, *, active=None, method="auto", tolerance=1.0):
+        from .dataset.format import match_background
+        background = dataclasses.replace(background)  # a view of it: its triangulation is set below
         self.ds, self.bg = dataset, background
         self.method, self.tolerance = method, tolerance
+        # background image of each object light (spec 2: matched by position, any order); the
+        # background is relit through the object's own triangulation, renumbered, so the two
+        # interpolate alike and their ratio has no seams where two triangulations would differ
+        self.bg_of = match_background(dataset, background)
+        tri = dataset.triangulation
+        rel = background.positions - tri.center
+        background.__dict__["triangulation"] = dataclasses.replace(
+            tri, tris=np.ascontiguousarray(self.bg_of[tri.tris].astype(np.int32)), rel=rel,
+            dirs=rel / np.linalg.norm(rel, axis=1, keepdims=True))
         sample = np.linspace(0, len(background.images) - 1, min(8, len(background.images))).astype(int)
         from .dataset.format import decode_stack
-        self.noise = estimate_noise(np.stack([decode_stack(background.images[i]) for i in sample]))
+        self.noise = estimate_noise(np.stack([decode_stack(background.images[self.bg_of[i]]) for i in sample]))
         mask = dataset.mask
         if mask is None:
             mask = self._mask_from_data()
         self.mask = mask
         self.alpha = feather(mask)
         if active is None:
-            active = active_region(dataset.images, background.images, self.noise, mask=mask)
+            active = active_region(dataset.images, background.images, self.noise, mask=mask, pairs=self.bg_of)
         self.active = active & ~mask
         self.region = (self.alpha > 0) | self.active
         self._key = None
@@ -69,7 +81,7 @@ class Compositor:
         n = len(self.ds.images)
         votes = np.zeros((self.ds.height, self.ds.width), np.int32)
         for i in range(n):
-            d = np.abs(decode_stack(self.ds.images[i]) - decode_stack(self.bg.images[i])).max(axis=2)
+            d = np.abs(decode_stack(self.ds.images[i]) - decode_stack(self.bg.images[self.bg_of[i]])).max(axis=2)
             votes += d > 3 * self.noise
         return votes > 0.9 * n
 

@@ -76,7 +76,7 @@ def shadow_ratio(i_obj, i_bg, noise: float, *, out=None):
 
 
 def active_region(obj_images, bg_images, noise: float, *, mask=None, dilate: int = 2, blur: float = 1.5,
-                  relative: float = 0.05, min_lights: int = 2):
+                  relative: float = 0.05, min_lights: int = 2, pairs=None):
     """Pixels where the object changes the scene (shadows, interreflections) for some dataset lights.
 
     Per dataset light, the difference ``I_obj - I_bg`` is smoothed (Gaussian,
@@ -91,6 +91,7 @@ def active_region(obj_images, bg_images, noise: float, *, mask=None, dilate: int
     ----------
     obj_images, bg_images : (N, H, W, C) arrays (any stack dtype: decoded per image)
     noise : float, linear;  mask : (H, W) bool or None
+    pairs : (N,) int or None, the background image of each object image (default: the same index)
 
     Returns
     -------
@@ -103,7 +104,7 @@ def active_region(obj_images, bg_images, noise: float, *, mask=None, dilate: int
     thr = NOISE_SIGMAS * noise / (2.0 * np.sqrt(np.pi) * blur)
     for i in range(n):
         a = decode_stack(obj_images[i])
-        b = decode_stack(bg_images[i])
+        b = decode_stack(bg_images[i if pairs is None else pairs[i]])
         d = cv2.GaussianBlur(a - b, (0, 0), blur)
         bb = cv2.GaussianBlur(b, (0, 0), blur)
         d = d.reshape(h, w, -1)

@@ -19,7 +19,8 @@ from ..colour import to_linear, validate_transfer
 from ..errors import InputError
 from ..io.jsonfile import read_json
 
-__all__ = ["Dataset", "load_dataset", "fit_sphere", "DATASET_FORMAT", "DUPLICATE_TOLERANCE_M"]
+__all__ = ["Dataset", "load_dataset", "fit_sphere", "match_background", "DATASET_FORMAT", "DUPLICATE_TOLERANCE_M",
+           "BACKGROUND_TOLERANCE_M"]
 
 log = logging.getLogger("vidcomp")
 
@@ -27,6 +28,8 @@ DATASET_FORMAT = "vidcomp.dataset/1"
 # Two lights closer than this are the same position (a rig repeats a sample or a
 # file lists one twice); 0.1 mm is far below any rig's positioning accuracy.
 DUPLICATE_TOLERANCE_M = 1e-4
+# Spec 2: background lights are matched to the object's by position within 1 mm.
+BACKGROUND_TOLERANCE_M = 1e-3
 # A light this far off the light surface (relative to its radius) is reported:
 # the fixed-distance methods assume every light at the surface.
 OFF_SURFACE_WARN = 0.05
@@ -312,3 +315,26 @@ def _load_images(root, image_paths, height, width, color, use_pack):
             raise InputError(p, "image holds NaN or infinite values")
         stack[k] = to_linear(img, color)
     return stack
+
+
+def match_background(dataset: Dataset, background: Dataset) -> np.ndarray:
+    """For each of the object dataset's lights, the index of the background light at its position.
+
+    Spec 2: matched by position (tolerance 1 mm), in any order; the two
+    datasets must also share the camera (size).  Raises InputError naming the
+    background's dataset.json and the first light that has no match.
+    """
+    from scipy.spatial import cKDTree
+    where = background.root / "dataset.json"
+    if (background.width, background.height) != (dataset.width, dataset.height):
+        raise InputError(where, f"is {background.width}x{background.height}, the object dataset is "
+                                f"{dataset.width}x{dataset.height}")
+    dist, idx = cKDTree(background.positions).query(dataset.positions)
+    bad = np.nonzero(dist > BACKGROUND_TOLERANCE_M)[0]
+    if len(bad):
+        raise InputError(where, f"has no light within {BACKGROUND_TOLERANCE_M * 1000:g} mm of the object "
+                                f"dataset's lights[{bad[0]}] ({len(bad)} unmatched)")
+    if len(background.positions) != len(dataset.positions):
+        raise InputError(where, f"has {len(background.positions)} lights, the object dataset "
+                                f"{len(dataset.positions)}: the same light positions are needed")
+    return idx
