@@ -55,7 +55,7 @@ def _build_parser():
                         "region, 2 no depth, 4 light clamped to the minimum distance, 8 point outside the "
                         "light surface), as an 8-bit image of the raw bit values")
     r.add_argument("-o", "--output", required=True, metavar="OUT",
-                   help="output image; the extension picks the format: .exr (linear half float), "
+                   help="output image; the extension picks the format: .exr (linear 32-bit float), "
                         ".png/.jpg (8-bit sRGB), .tif (linear 32-bit float), .hdr")
     r.set_defaults(func=_cmd_relight)
 

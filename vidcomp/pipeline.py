@@ -189,7 +189,7 @@ def composite_video(compositor, source, lights_per_frame, sink, *, offset=0, tra
 
 
 def _write_layers(path, compositor, lights, out_u8, transfer):
-    """Multi-layer EXR for Nuke/Blender: composite, object, P, matte, active region (linear, half)."""
+    """Multi-layer EXR for Nuke/Blender: composite, object, P, matte, active region (linear, 32-bit float)."""
     import OpenImageIO as oiio
     from .composite import decode_u8
     from .io.images import atomic_path
@@ -204,7 +204,7 @@ def _write_layers(path, compositor, lights, out_u8, transfer):
         names += [prefix + c for c in chans]
         data.append(arr.astype(np.float32))
     pix = np.ascontiguousarray(np.concatenate(data, axis=2))
-    spec = oiio.ImageSpec(w, h, len(names), "half")
+    spec = oiio.ImageSpec(w, h, len(names), "float")
     spec.channelnames = tuple(names)
     spec.alpha_channel = 3
     spec.attribute("compression", "zip")

@@ -40,3 +40,9 @@ def test_errors(tmp_path):
         write_image(tmp_path / "a.xyz", np.zeros((2, 2)))
     with pytest.raises(InputError, match="output directory"):
         write_image(tmp_path / "no" / "a.png", np.zeros((2, 2)))
+
+
+def test_exr_keeps_hdr_values(tmp_path):
+    img = np.array([[[1e6, 7e4, 0.5]]], np.float32)
+    write_image(tmp_path / "h.exr", img)
+    assert np.array_equal(read_image(tmp_path / "h.exr"), img)
