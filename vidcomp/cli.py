@@ -50,6 +50,8 @@ def _build_parser():
     r.add_argument("--tolerance", type=float, default=AUTO_TOLERANCE, metavar="LEVELS",
                    help=f"auto: largest mean difference from the depth method, in 8-bit sRGB gray levels "
                         f"inside the object mask (default {AUTO_TOLERANCE:g})")
+    r.add_argument("--compressed", action="store_true",
+                   help="relight from the PCA written by 'vidcomp pack --compress' (nearest/barycentric)")
     r.add_argument("--flags", metavar="FLAGS.png",
                    help="also write the per-pixel coverage flags (depth method: 1 light outside the sampled "
                         "region, 2 no depth, 4 light clamped to the minimum distance, 8 point outside the "
@@ -147,6 +149,9 @@ def _build_parser():
                                    "(float32 for HDR beyond 65504) array that relighting memory-maps, "
                                    "reading only the pixels it needs. Used automatically while up to date.")
     k.add_argument("dataset", metavar="DATASET")
+    k.add_argument("--compress", metavar="pca:K",
+                   help="also write a K-component PCA of the images (vidcomp.pack/pca.npz); relight and "
+                        "composite use it with --compressed (fixed-distance methods)")
     k.set_defaults(func=_cmd_pack)
     return p
 
@@ -172,7 +177,9 @@ def _cmd_relight(args):
         raise InputError("--tolerance", f"must be a non-negative number, got {args.tolerance}")
     lights = load_lights(args.lights)
     t0 = time.perf_counter()
-    ds = load_dataset(args.dataset)
+    ds = load_dataset(args.dataset, compressed=args.compressed)
+    if args.compressed and args.method == "depth":
+        raise InputError("--compressed", "the depth method needs the full images (use nearest or barycentric)")
     t1 = time.perf_counter()
     img, info = relight(ds, lights, method=args.method, tolerance=args.tolerance, return_info=True)
     t2 = time.perf_counter()
@@ -385,9 +392,20 @@ def _cmd_demo(args):
 
 def _cmd_pack(args):
     from .dataset import pack_dataset
+    from .dataset.store import pack_compressed
+    k = None
+    if args.compress is not None:
+        m = re.fullmatch(r"pca:(\d+)", args.compress)
+        if not m:
+            raise InputError("--compress", f"must be pca:K (K components), got {args.compress!r}")
+        k = int(m.group(1))
     t0 = time.perf_counter()
     path = pack_dataset(args.dataset)
     log.info("%s: packed in %.1f s", path, time.perf_counter() - t0)
+    if k is not None:
+        p = pack_compressed(args.dataset, k)
+        full = (path / "images.npy").stat().st_size
+        log.info("%s: %d components, %.1f%% of the packed images", p, k, 100 * p.stat().st_size / full)
     return 0
 
 

@@ -66,6 +66,7 @@ class Dataset:
     mask: np.ndarray | None = None
     background: Path | None = None
     image_paths: list = field(default_factory=list)
+    compressed: object = None  # PCAImages: the fixed-distance methods relight from it (compress.py)
 
     @property
     def channels(self) -> int:
@@ -150,7 +151,7 @@ def _inside(root: Path, rel, where, key) -> Path:
     return p
 
 
-def load_dataset(path, *, images: bool = True, use_pack: bool = True) -> Dataset:
+def load_dataset(path, *, images: bool = True, use_pack: bool = True, compressed: bool = False) -> Dataset:
     """Load and validate an illumination dataset directory (spec section 2).
 
     Parameters
@@ -162,6 +163,9 @@ def load_dataset(path, *, images: bool = True, use_pack: bool = True) -> Dataset
     use_pack : bool
         Memory-map the packed store written by ``vidcomp pack`` when it is
         present and up to date, instead of reading every image.
+    compressed : bool
+        Also load the PCA written by ``vidcomp pack --compress pca:K``; the
+        fixed-distance methods then relight from it (an error when absent).
 
     Raises
     ------
@@ -263,6 +267,11 @@ def load_dataset(path, *, images: bool = True, use_pack: bool = True) -> Dataset
         stack = _load_images(root, image_paths, height, width, color, use_pack)
     ds = Dataset(root, width, height, K, center, float(radius), fitted, positions, stack, depth, mask,
                  background, image_paths)
+    if compressed:
+        from .store import open_compressed
+        ds.compressed = open_compressed(root, image_paths)
+        if ds.compressed is None:
+            raise InputError(root, "no up-to-date compressed store: run 'vidcomp pack --compress pca:K' first")
     if images:
         try:
             ds.triangulation  # noqa: B018  (validates the sampling now, at the boundary)

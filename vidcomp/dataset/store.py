@@ -28,7 +28,7 @@ import numpy as np
 from ..colour import to_linear
 from ..errors import InputError
 
-__all__ = ["pack_dataset", "open_pack", "PACK_DIR", "F16_MAX"]
+__all__ = ["pack_dataset", "open_pack", "pack_compressed", "open_compressed", "PACK_DIR", "F16_MAX"]
 
 log = logging.getLogger("vidcomp")
 PACK_DIR = "vidcomp.pack"
@@ -120,3 +120,39 @@ def pack_dataset(path, *, progress=None) -> Path:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     return final
+
+
+def pack_compressed(path, k: int) -> Path:
+    """Write ``DATASET/vidcomp.pack/pca.npz``: a k-component PCA of the images (see compress.py)."""
+    from ..io.images import atomic_path
+    from .compress import pca_fit
+    from .format import load_dataset
+    ds = load_dataset(path)
+    if not 1 <= k < len(ds.positions):
+        raise InputError("--compress", f"pca:K needs 1 <= K < {len(ds.positions)} (the number of lights), got {k}")
+    pca = pca_fit(ds.images, k)
+    d = ds.root / PACK_DIR
+    d.mkdir(exist_ok=True)
+    with atomic_path(d / "pca.npz") as tmp:
+        with open(tmp, "wb") as f:
+            np.savez(f, mean=pca.mean, basis=pca.basis, coeff=pca.coeff,
+                     manifest=json.dumps({"format": _MANIFEST_FORMAT,
+                                          "images": _manifest_entries(ds.root, ds.image_paths)}))
+    return d / "pca.npz"
+
+
+def open_compressed(root: Path, image_paths):
+    """The PCA written by ``vidcomp pack --compress`` if present and up to date, else None."""
+    from .compress import PCAImages
+    p = Path(root) / PACK_DIR / "pca.npz"
+    if not p.is_file():
+        return None
+    try:
+        z = np.load(p)
+        manifest = json.loads(str(z["manifest"]))
+    except (OSError, ValueError, KeyError) as exc:
+        raise InputError(p, f"cannot read compressed store ({exc})") from None
+    if manifest.get("images") != _manifest_entries(Path(root), image_paths):
+        log.warning("%s: compressed store is out of date, using the full images (run 'vidcomp pack' again)", p)
+        return None
+    return PCAImages(z["mean"], z["basis"], z["coeff"])

@@ -165,7 +165,12 @@ def _run(dataset, la, method, *, step=1):
                                    dmin=MIN_DISTANCE_FRACTION * dataset.triangulation.radius)
         return out, flags
     idx, coef = _fixed(dataset, la, method)
-    out = superpose(dataset.images, idx, coef)
+    compressed = getattr(dataset, "compressed", None)
+    if compressed is not None:  # superpose k + 1 principal images instead of the dataset's own
+        stack, coef = compressed.superposition(idx, coef)
+        out = superpose(stack, np.arange(len(stack)), coef)
+    else:
+        out = superpose(dataset.images, idx, coef)
     return (out[::step, ::step] if step > 1 else out), None
 
 
