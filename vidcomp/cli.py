@@ -84,6 +84,9 @@ def _build_parser():
     c.add_argument("--video-color", default="srgb", choices=("srgb", "linear"),
                    help="transfer function of the video's values (default srgb); the output is encoded the same way")
     c.add_argument("--offset", type=int, default=0, metavar="N", help="video frame i uses the lights of frame i+N")
+    c.add_argument("--device", default="cpu", choices=("cpu", "cuda", "auto"),
+                   help="cpu: numpy/numba (default); cuda: torch on the GPU, datasets resident there (the depth "
+                        "method's geometry stays on the CPU); auto: cuda when torch sees one")
     c.add_argument("--crf", type=int, default=18, help="H.264 quality for video outputs (0-51, lower is better)")
     c.add_argument("--exr-layers", metavar="PATTERN",
                    help="also write a multi-layer EXR per frame (e.g. layers/%%04d.exr): RGBA composite, "
@@ -238,7 +241,9 @@ def _cmd_composite(args):
         while Path(args.output % start).is_file():
             start += 1
         log.info("resuming at frame %d", start)
-    comp = Compositor(ds, bg, active=active, method=args.method, tolerance=args.tolerance)
+    from .backend import resolve_device
+    device = resolve_device(args.device)
+    comp = Compositor(ds, bg, active=active, method=args.method, tolerance=args.tolerance, device=device)
     sink = open_sink(args.output, ds.width, ds.height, source.fps, crf=args.crf, start=start)
     stats = composite_video(comp, source, frames_lights, sink, offset=args.offset, transfer=args.video_color,
                             progress=not args.no_progress and not args.quiet, layers_pattern=args.exr_layers,

@@ -42,7 +42,7 @@ class Compositor:
     method : str                        relighting method (both datasets use the same)
     """
 
-    def __init__(self, dataset, background, *, active=None, method="auto", tolerance=1.0):
+    def __init__(self, dataset, background, *, active=None, method="auto", tolerance=1.0, device="cpu"):
         from .dataset.format import match_background
         background = dataclasses.replace(background)  # a view of it: its triangulation is set below
         self.ds, self.bg = dataset, background
@@ -73,6 +73,12 @@ class Compositor:
         self.recomputed = 0
         self.last_method = None
         self.notes = []
+        # backend chosen once: numpy/numba ('cpu') or torch on a GPU ('cuda'); never a silent fallback
+        self.device = device
+        self._torch = None
+        if device != "cpu":
+            from .backend.torch_backend import TorchRelighter
+            self._torch = (TorchRelighter(dataset, device), TorchRelighter(self.bg, device))
 
     def _mask_from_data(self):
         """No mask given: pixels with depth nearer than the background's, else where the object
@@ -113,8 +119,36 @@ class Compositor:
 
     def frame(self, frame_u8, lights, *, transfer="srgb"):
         """The composited frame, (H, W, 3) uint8 encoded like the input."""
+        if self._torch is not None:
+            return self._frame_torch(frame_u8, lights, transfer)
         obj, bg = self.relit(lights)
         return composite_fused(frame_u8, obj, bg, self.noise, self.alpha, self.region, transfer=transfer)
+
+    def _frame_torch(self, frame_u8, lights, transfer):
+        import torch
+        from .backend.torch_backend import torch_composite
+        key = _lights_key(lights)
+        t_obj, t_bg = self._torch
+        if key != self._key:
+            method = self.method
+            if method == "auto":  # the choice is made by the reference path, on a sub-sampled grid
+                _, info = relight(self.ds, lights, method="auto", tolerance=self.tolerance, return_info=True)
+                method = info.method
+            bg_method = "barycentric" if method == "depth" and self.bg.points is None else method
+            obj = t_obj.relight(lights, method=method)
+            bg = t_bg.relight(lights, method=bg_method)
+            if obj.shape[2] == 1:
+                obj, bg = obj.expand(-1, -1, 3), bg.expand(-1, -1, 3)
+            self._cached = (obj.contiguous(), bg.contiguous())
+            self._key, self.last_method = key, method
+            self.recomputed += 1
+            if not hasattr(self, "_dev_masks"):
+                dev = obj.device
+                self._dev_masks = (torch.as_tensor(self.alpha, device=dev), torch.as_tensor(self.region, device=dev))
+        obj, bg = self._cached
+        alpha, region = self._dev_masks
+        f = torch.as_tensor(np.ascontiguousarray(frame_u8), device=obj.device)
+        return torch_composite(f, obj, bg, self.noise, alpha, region, transfer=transfer).cpu().numpy()
 
 
 @dataclass

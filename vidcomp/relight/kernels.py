@@ -294,3 +294,55 @@ def _bands(stack, ho, step):
         mm.madvise(mmap.MADV_DONTNEED)
     for y0 in range(0, ho, rows):
         yield y0, min(ho, y0 + rows), release
+
+
+@nb.njit(parallel=True, cache=True, error_model="numpy")
+def _depth_weights_kernel(pts, center, radius, dmin, kinds, lvec, lnrm, lrd, fb_idx, fb_w,
+                          minv, nbr, tris, dirs, rel, normal, offset, seed, cube_n, idx, wts, flags):
+    h, w = pts.shape[:2]
+    nl = kinds.shape[0]
+    for y in nb.prange(h):
+        tprev = np.full(nl, -1, np.int64)
+        for x in range(w):
+            m0 = pts[y, x, 0] - center[0]
+            m1 = pts[y, x, 1] - center[1]
+            m2 = pts[y, x, 2] - center[2]
+            valid = pts[y, x, 0] == pts[y, x, 0] and pts[y, x, 2] > 0.0
+            fl = 0
+            for li in range(nl):
+                i0 = -1
+                if valid:
+                    t, i0, i1, i2, w0, w1, w2, f = depth_sample(
+                        m0, m1, m2, kinds[li], lvec[li, 0], lvec[li, 1], lvec[li, 2],
+                        lnrm[li, 0], lnrm[li, 1], lnrm[li, 2], lrd[li], radius, dmin, tprev[li],
+                        minv, nbr, tris, dirs, rel, normal, offset, seed, cube_n)
+                    tprev[li] = t
+                    fl |= f
+                else:
+                    fl |= NO_DEPTH
+                if i0 < 0:
+                    i0, i1, i2 = fb_idx[li, 0], fb_idx[li, 1], fb_idx[li, 2]
+                    w0, w1, w2 = fb_w[li, 0], fb_w[li, 1], fb_w[li, 2]
+                idx[li, y, x, 0], idx[li, y, x, 1], idx[li, y, x, 2] = i0, i1, i2
+                wts[li, y, x, 0], wts[li, y, x, 1], wts[li, y, x, 2] = w0, w1, w2
+            flags[y, x] = fl
+
+
+def depth_weights(dataset, lights):
+    """Per-pixel depth-method corners and weights: idx (L, H, W, 3) int32, w (L, H, W, 3) float32.
+
+    The same geometry as :func:`depth_relight` (used by the torch backend, whose gathers run on the device).
+    """
+    tri = dataset.triangulation
+    pts = dataset.points
+    h, w = pts.shape[:2]
+    nl = len(lights["kinds"])
+    idx = np.empty((nl, h, w, 3), np.int32)
+    wts = np.empty((nl, h, w, 3), np.float32)
+    flags = np.zeros((h, w), np.uint8)
+    from .methods import MIN_DISTANCE_FRACTION
+    _depth_weights_kernel(pts, tri.center, tri.radius, MIN_DISTANCE_FRACTION * tri.radius, lights["kinds"],
+                          lights["vec"], lights["nrm"], lights["rd"], lights["fb_idx"], lights["fb_w"], tri.minv,
+                          tri.nbr, tri.tris, tri.dirs, tri.rel, tri.normal, tri.offset, tri.seed, tri.cube_n,
+                          idx, wts, flags)
+    return idx, wts

@@ -1,0 +1,72 @@
+"""The torch backend gives the numpy path's pictures (run on the CPU build of torch; on a GPU when there is one)."""
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+
+import vidcomp as vc  # noqa: E402
+from conftest import SAMPLE  # noqa: E402
+from vidcomp.backend import resolve_device  # noqa: E402
+from vidcomp.backend.torch_backend import TorchRelighter, torch_composite  # noqa: E402
+from vidcomp.composite import composite_fused  # noqa: E402
+from vidcomp.lights import load_lights_jsonl  # noqa: E402
+from vidcomp.io.video import open_source  # noqa: E402
+
+DEVICES = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
+# float32 sums of the same float16 images in another order: relative 1e-5; at most one 8-bit level
+REL = 1e-4
+
+
+@pytest.fixture(scope="module")
+def statue():
+    return vc.load_dataset(SAMPLE / "dataset")
+
+
+@pytest.mark.parametrize("device", DEVICES)
+@pytest.mark.parametrize("method", ["nearest", "barycentric", "depth"])
+def test_relight_matches_numpy(statue, device, method):
+    lights = vc.load_lights(SAMPLE / "truth" / "near_1.json") + vc.load_lights(SAMPLE / "truth" / "several.json")
+    ref = vc.relight(statue, lights, method=method)
+    got = TorchRelighter(statue, device).relight(lights, method=method).cpu().numpy()
+    assert np.allclose(got, ref, rtol=REL, atol=REL * ref.max())
+
+
+@pytest.mark.parametrize("device", DEVICES)
+@pytest.mark.parametrize("transfer", ["srgb", "linear"])
+def test_composite_matches_numpy(device, transfer):
+    rng = np.random.default_rng(0)
+    frame = rng.integers(0, 256, (40, 50, 3), dtype=np.uint8)
+    obj = (rng.random((40, 50, 3)) * 1.2).astype(np.float32)
+    bg = rng.random((40, 50, 3)).astype(np.float32)
+    alpha = rng.random((40, 50)).astype(np.float32)
+    region = rng.random((40, 50)) > 0.3
+    ref = composite_fused(frame, obj, bg, 0.01, alpha, region, transfer=transfer)
+    t = lambda a: torch.as_tensor(a, device=device)  # noqa: E731
+    got = torch_composite(t(frame), t(obj), t(bg), 0.01, t(alpha), t(region), transfer=transfer).cpu().numpy()
+    assert np.abs(got.astype(int) - ref.astype(int)).max() <= 1 and np.mean(got != ref) < 0.01
+    assert np.array_equal(got[~region], frame[~region])
+
+
+def test_device_choice():
+    assert resolve_device("cpu") == "cpu"
+    assert resolve_device("auto") in ("cpu", "cuda")
+    if not torch.cuda.is_available():
+        with pytest.raises(vc.InputError, match="no CUDA device"):
+            resolve_device("cuda")
+    with pytest.raises(vc.InputError, match="valid: cpu, cuda, auto"):
+        resolve_device("tpu")
+
+
+def test_compositor_on_torch_matches_numpy():
+    from vidcomp.pipeline import Compositor
+    ds = vc.load_dataset(SAMPLE / "dataset")
+    bg = vc.load_dataset(ds.background)
+    lights = load_lights_jsonl(SAMPLE / "video" / "lights.jsonl")
+    frames = list(open_source(str(SAMPLE / "video" / "frames" / "%04d.png")))
+    ref = Compositor(ds, bg, method="barycentric")
+    got = Compositor(ds, bg, method="barycentric", device="cpu")
+    got._torch = (TorchRelighter(ds, "cpu"), TorchRelighter(got.bg, "cpu"))   # torch on the CPU build
+    for i in (0, 12):
+        a, b = ref.frame(frames[i], lights[i]), got.frame(frames[i], lights[i])
+        assert np.abs(a.astype(int) - b.astype(int)).max() <= 1 and np.mean(a != b) < 0.01
