@@ -199,6 +199,24 @@ def _dist2(rel, i, m0, m1, m2):
     return e0 * e0 + e1 * e1 + e2 * e2
 
 
+@nb.njit(inline="always", error_model="numpy")
+def _pixel_light(valid, m0, m1, m2, li, kinds, lvec, lnrm, lrd, fb_idx, fb_w, radius, dmin, tprev,
+                 minv, nbr, tris, dirs, rel, normal, offset, seed, cube_n):
+    """Light ``li`` at one pixel: corners and weights, the fixed-distance ones where depth cannot serve."""
+    flag = NO_DEPTH
+    i0, i1, i2 = -1, -1, -1
+    w0 = w1 = w2 = 0.0
+    if valid:
+        t, i0, i1, i2, w0, w1, w2, flag = depth_sample(
+            m0, m1, m2, kinds[li], lvec[li, 0], lvec[li, 1], lvec[li, 2], lnrm[li, 0], lnrm[li, 1], lnrm[li, 2],
+            lrd[li], radius, dmin, tprev[li], minv, nbr, tris, dirs, rel, normal, offset, seed, cube_n)
+        tprev[li] = t
+    if i0 < 0:
+        i0, i1, i2 = fb_idx[li, 0], fb_idx[li, 1], fb_idx[li, 2]
+        w0, w1, w2 = fb_w[li, 0], fb_w[li, 1], fb_w[li, 2]
+    return i0, i1, i2, w0, w1, w2, flag
+
+
 @nb.njit(parallel=True, cache=True, error_model="numpy")
 def _depth_kernel(pts, step, y0, y1, center, radius, dmin, kinds, lvec, lnrm, lrd, inten, fb_idx, fb_w,
                   minv, nbr, tris, dirs, rel, normal, offset, seed, cube_n, stack, table, out, flags):
@@ -219,19 +237,10 @@ def _depth_kernel(pts, step, y0, y1, center, radius, dmin, kinds, lvec, lnrm, lr
             for c in range(cout):
                 out[yo, xo, c] = 0.0
             for li in range(nl):
-                i0 = -1
-                if valid:
-                    t, i0, i1, i2, w0, w1, w2, f = depth_sample(
-                        m0, m1, m2, kinds[li], lvec[li, 0], lvec[li, 1], lvec[li, 2],
-                        lnrm[li, 0], lnrm[li, 1], lnrm[li, 2], lrd[li], radius, dmin, tprev[li],
-                        minv, nbr, tris, dirs, rel, normal, offset, seed, cube_n)
-                    tprev[li] = t
-                    fl |= f
-                else:
-                    fl |= NO_DEPTH
-                if i0 < 0:
-                    i0, i1, i2 = fb_idx[li, 0], fb_idx[li, 1], fb_idx[li, 2]
-                    w0, w1, w2 = fb_w[li, 0], fb_w[li, 1], fb_w[li, 2]
+                i0, i1, i2, w0, w1, w2, f = _pixel_light(
+                    valid, m0, m1, m2, li, kinds, lvec, lnrm, lrd, fb_idx, fb_w, radius, dmin, tprev,
+                    minv, nbr, tris, dirs, rel, normal, offset, seed, cube_n)
+                fl |= f
                 for c in range(cout):
                     ci = c if cin > 1 else 0
                     v = (w0 * _get(stack, table, i0, y, x, ci) + w1 * _get(stack, table, i1, y, x, ci)
@@ -310,19 +319,10 @@ def _depth_weights_kernel(pts, center, radius, dmin, kinds, lvec, lnrm, lrd, fb_
             valid = pts[y, x, 0] == pts[y, x, 0] and pts[y, x, 2] > 0.0
             fl = 0
             for li in range(nl):
-                i0 = -1
-                if valid:
-                    t, i0, i1, i2, w0, w1, w2, f = depth_sample(
-                        m0, m1, m2, kinds[li], lvec[li, 0], lvec[li, 1], lvec[li, 2],
-                        lnrm[li, 0], lnrm[li, 1], lnrm[li, 2], lrd[li], radius, dmin, tprev[li],
-                        minv, nbr, tris, dirs, rel, normal, offset, seed, cube_n)
-                    tprev[li] = t
-                    fl |= f
-                else:
-                    fl |= NO_DEPTH
-                if i0 < 0:
-                    i0, i1, i2 = fb_idx[li, 0], fb_idx[li, 1], fb_idx[li, 2]
-                    w0, w1, w2 = fb_w[li, 0], fb_w[li, 1], fb_w[li, 2]
+                i0, i1, i2, w0, w1, w2, f = _pixel_light(
+                    valid, m0, m1, m2, li, kinds, lvec, lnrm, lrd, fb_idx, fb_w, radius, dmin, tprev,
+                    minv, nbr, tris, dirs, rel, normal, offset, seed, cube_n)
+                fl |= f
                 idx[li, y, x, 0], idx[li, y, x, 1], idx[li, y, x, 2] = i0, i1, i2
                 wts[li, y, x, 0], wts[li, y, x, 1], wts[li, y, x, 2] = w0, w1, w2
             flags[y, x] = fl
