@@ -88,3 +88,13 @@ def test_pack_command(small_dataset_dir, tmp_path):
     shutil.copytree(small_dataset_dir, d)
     assert main(["pack", str(d)]) == 0
     assert (d / "vidcomp.pack" / "images.npy").is_file()
+
+
+def test_fast_and_accurate(small_dataset_dir, tmp_path, capsys):
+    pos = np.array(json.loads((small_dataset_dir / "dataset.json").read_text())["lights"][7]["position"])
+    near = (pos - [0, 0, 1.0]) * 0.4 + [0, 0, 1.0]
+    lf = _lights(tmp_path, [{"type": "point", "position": near.tolist()}])
+    assert main(["relight", str(small_dataset_dir), "--lights", str(lf), "--accurate", "-o", str(tmp_path / "a.exr")]) == 0
+    assert "method depth" in capsys.readouterr().err
+    assert main(["relight", str(small_dataset_dir), "--lights", str(lf), "--fast", "--method", "depth",
+                 "-o", str(tmp_path / "b.exr")]) == 2

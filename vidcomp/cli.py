@@ -20,6 +20,9 @@ from .errors import InputError
 
 __all__ = ["main"]
 
+# --fast: auto may trade this many 8-bit gray levels (mean, inside the mask) for speed
+FAST_TOLERANCE = 3.0
+
 log = logging.getLogger("vidcomp")
 
 
@@ -50,6 +53,13 @@ def _build_parser():
     r.add_argument("--tolerance", type=float, default=AUTO_TOLERANCE, metavar="LEVELS",
                    help=f"auto: largest mean difference from the depth method, in 8-bit sRGB gray levels "
                         f"inside the object mask (default {AUTO_TOLERANCE:g})")
+    speed = r.add_mutually_exclusive_group()
+    speed.add_argument("--fast", action="store_true",
+                       help=f"auto with a {FAST_TOLERANCE:g}-level tolerance (prefers the fixed-distance methods)")
+    speed.add_argument("--accurate", action="store_true",
+                       help="the depth method wherever the dataset has depth (auto's reference)")
+    r.add_argument("--device", default="cpu", choices=("cpu", "cuda", "auto"),
+                   help="cpu: numpy/numba (default); cuda: torch on the GPU; auto: cuda when torch sees one")
     r.add_argument("--compressed", action="store_true",
                    help="relight from the PCA written by 'vidcomp pack --compress' (nearest/barycentric)")
     r.add_argument("--flags", metavar="FLAGS.png",
@@ -81,6 +91,9 @@ def _build_parser():
                                                            "(default: computed from the two datasets)")
     c.add_argument("--method", default="auto", choices=METHODS, help="relighting method (default auto)")
     c.add_argument("--tolerance", type=float, default=AUTO_TOLERANCE, metavar="LEVELS", help="auto's tolerance")
+    cspeed = c.add_mutually_exclusive_group()
+    cspeed.add_argument("--fast", action="store_true", help=f"auto with a {FAST_TOLERANCE:g}-level tolerance")
+    cspeed.add_argument("--accurate", action="store_true", help="the depth method wherever the dataset has depth")
     c.add_argument("--video-color", default="srgb", choices=("srgb", "linear"),
                    help="transfer function of the video's values (default srgb); the output is encoded the same way")
     c.add_argument("--offset", type=int, default=0, metavar="N", help="video frame i uses the lights of frame i+N")
@@ -179,12 +192,21 @@ def _cmd_relight(args):
     if not (args.tolerance >= 0):
         raise InputError("--tolerance", f"must be a non-negative number, got {args.tolerance}")
     lights = load_lights(args.lights)
+    if args.fast or args.accurate:
+        if args.method != "auto":
+            raise InputError("--method", "--fast and --accurate choose the method; leave --method at auto")
+        args.tolerance = FAST_TOLERANCE if args.fast else 0.0
+    from .backend import resolve_device
+    device = resolve_device(args.device)
     t0 = time.perf_counter()
     ds = load_dataset(args.dataset, compressed=args.compressed)
     if args.compressed and args.method == "depth":
         raise InputError("--compressed", "the depth method needs the full images (use nearest or barycentric)")
     t1 = time.perf_counter()
     img, info = relight(ds, lights, method=args.method, tolerance=args.tolerance, return_info=True)
+    if device != "cpu":  # the same method on the device: the picture comes from there
+        from .backend.torch_backend import TorchRelighter
+        img = TorchRelighter(ds, device).relight(lights, method=info.method).cpu().numpy()
     t2 = time.perf_counter()
     for note in info.notes:
         log.info("%s", note)
@@ -206,6 +228,10 @@ def _cmd_composite(args):
     from .pipeline import Compositor, composite_video
     if args.resume and not is_pattern(args.output):
         raise InputError(args.output, "--resume needs an image-sequence output (out/%04d.png)")
+    if getattr(args, "fast", False) or getattr(args, "accurate", False):
+        if args.method != "auto":
+            raise InputError("--method", "--fast and --accurate choose the method; leave --method at auto")
+        args.tolerance = FAST_TOLERANCE if args.fast else 0.0
     if args.probe is not None:
         if not args.calib:
             raise InputError("--probe", "needs --calib LENS.yaml")
