@@ -177,6 +177,14 @@ def _version():
     return __version__
 
 
+def _apply_speed_choice(args):
+    """--fast / --accurate: auto's tolerance (3 levels, or 0: the depth method wherever there is depth)."""
+    if args.fast or args.accurate:
+        if args.method != "auto":
+            raise InputError("--method", "--fast and --accurate choose the method; leave --method at auto")
+        args.tolerance = FAST_TOLERANCE if args.fast else 0.0
+
+
 def _cmd_relight(args):
     from .dataset import load_dataset
     from .io import write_image
@@ -192,10 +200,7 @@ def _cmd_relight(args):
     if not (args.tolerance >= 0):
         raise InputError("--tolerance", f"must be a non-negative number, got {args.tolerance}")
     lights = load_lights(args.lights)
-    if args.fast or args.accurate:
-        if args.method != "auto":
-            raise InputError("--method", "--fast and --accurate choose the method; leave --method at auto")
-        args.tolerance = FAST_TOLERANCE if args.fast else 0.0
+    _apply_speed_choice(args)
     from .backend import resolve_device
     device = resolve_device(args.device)
     t0 = time.perf_counter()
@@ -228,10 +233,7 @@ def _cmd_composite(args):
     from .pipeline import Compositor, composite_video
     if args.resume and not is_pattern(args.output):
         raise InputError(args.output, "--resume needs an image-sequence output (out/%04d.png)")
-    if getattr(args, "fast", False) or getattr(args, "accurate", False):
-        if args.method != "auto":
-            raise InputError("--method", "--fast and --accurate choose the method; leave --method at auto")
-        args.tolerance = FAST_TOLERANCE if args.fast else 0.0
+    _apply_speed_choice(args)
     if args.probe is not None:
         if not args.calib:
             raise InputError("--probe", "needs --calib LENS.yaml")

@@ -184,14 +184,10 @@ def load_lights(path) -> list:
 
 def load_lights_jsonl(path) -> list:
     """Lights per frame (spec 3.2): a list, one list of lights per frame, in frame order."""
-    path = Path(path)
     import json
-    try:
-        lines = path.read_text().splitlines()
-    except FileNotFoundError:
-        raise InputError(path, "no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(path, f"cannot read ({exc.__class__.__name__})") from None
+    from .io.jsonfile import read_text
+    path = Path(path)
+    lines = read_text(path).splitlines()
     frames = []
     for n, line in enumerate(lines, 1):
         if not line.strip():

@@ -12,13 +12,12 @@ light-surface radius gives irradiance 1 at the centre).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from .dataset.format import Dataset, backproject
-from .lights import DirectionalLight, PointLight
+from .lights import PointLight
 
 __all__ = ["AnalyticScene", "quarter_sphere_directions", "angles_to_dirs", "make_dataset"]
 

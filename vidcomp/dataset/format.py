@@ -125,10 +125,6 @@ def fit_sphere(positions) -> tuple[np.ndarray, float]:
     return c, float(math.sqrt(r2))
 
 
-def _doc_error(path, what):
-    return InputError(path, what)
-
-
 def _number(doc, key, where, *, positive=False):
     v = doc.get(key)
     if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):

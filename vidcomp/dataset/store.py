@@ -73,8 +73,7 @@ def pack_dataset(path, *, progress=None) -> Path:
     from ..io.images import read_image
     from .format import load_dataset
     ds = load_dataset(path, images=False)
-    import json as _json
-    color = _json.loads((ds.root / "dataset.json").read_text()).get("color", "linear")
+    color = json.loads((ds.root / "dataset.json").read_text()).get("color", "linear")
     final = ds.root / PACK_DIR
     tmp = Path(tempfile.mkdtemp(prefix=".vidcomp.pack.", dir=ds.root))
     try:

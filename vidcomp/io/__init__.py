@@ -1,5 +1,5 @@
 """File access: images (OpenImageIO), atomic outputs."""
 
-from .images import read_image, write_image, atomic_path, image_transfer
+from .images import read_image, write_image, atomic_path
 
-__all__ = ["read_image", "write_image", "atomic_path", "image_transfer"]
+__all__ = ["read_image", "write_image", "atomic_path"]

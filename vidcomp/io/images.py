@@ -18,7 +18,7 @@ import numpy as np
 from ..colour import eotf_inverse_sRGB, to_linear
 from ..errors import InputError
 
-__all__ = ["read_image", "write_image", "atomic_path", "image_transfer", "WRITE_FORMATS"]
+__all__ = ["read_image", "write_image", "atomic_path", "WRITE_FORMATS"]
 
 _FLOAT_FORMATS = {"half", "float", "double"}
 
@@ -37,18 +37,6 @@ WRITE_FORMATS = {
 def _oiio():
     import OpenImageIO as oiio  # imported lazily: it is heavy and only I/O needs it
     return oiio
-
-
-def image_transfer(path) -> str:
-    """The transfer function a file's pixels carry by default ('linear' or 'srgb')."""
-    oiio = _oiio()
-    inp = oiio.ImageInput.open(os.fspath(path))
-    if inp is None:
-        raise InputError(path, f"cannot read image ({_first_line(oiio.geterror())})")
-    try:
-        return "linear" if str(inp.spec().format) in _FLOAT_FORMATS else "srgb"
-    finally:
-        inp.close()
 
 
 def read_image(path, *, transfer: str | None = None, raw: bool = False) -> np.ndarray:

@@ -182,13 +182,9 @@ def _undistort_radtan(a, b, D, iters=30):
 def load_lens(path) -> Lens:
     """Read a lens calibration (spec 4); accepts what OpenCV writes and reads."""
     import cv2
+    from ..io.jsonfile import read_text
     path = Path(path)
-    try:
-        text = path.read_text()
-    except FileNotFoundError:
-        raise InputError(path, "no such file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(path, f"cannot read ({exc.__class__.__name__})") from None
+    text = read_text(path)
     text = re.sub(r"^%YAML[ :]1\.\d", "%YAML:1.0", text.lstrip(), count=1)
     try:
         fs = cv2.FileStorage(text, cv2.FILE_STORAGE_READ | cv2.FILE_STORAGE_MEMORY)

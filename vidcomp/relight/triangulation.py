@@ -18,7 +18,6 @@ Barycentric coordinates are those of the ray from the centre through the
 from __future__ import annotations
 
 import math
-import warnings
 from dataclasses import dataclass
 
 import numba as nb
