@@ -202,3 +202,24 @@ def test_flags_outside_region_in_depth(phong10):
     img, info = relight(phong10, [DirectionalLight(np.array([0.0, 1.0, 0.0]), 1.0)], method="depth",
                         return_info=True)
     assert _finite(img) and np.any(info.flags & OUTSIDE)
+
+
+def test_depth_does_not_depend_on_pixel_order(phong10, phong_scene):
+    """The depth kernel holds each row's triangle and walks on from it; the general walk starts
+    from a cube-map seed.  Reversing and shuffling the columns changes every walk's start, so
+    equal pictures show both paths settle each pixel in the same triangle with the same weights."""
+    import copy
+    lights = [PointLight(phong_scene.center + 0.3 * phong_scene.light_radius * angles_to_dirs(12.0, 40.0), 1.0),
+              PointLight(phong_scene.center + 1.7 * phong_scene.light_radius * angles_to_dirs(-50.0, 20.0), 1.0),
+              DirectionalLight(angles_to_dirs(30.0, 75.0), 1.0)]
+    ref = relight(phong10, lights, method="depth")
+    perm = np.random.default_rng(3).permutation(phong10.width)
+    shuffled = copy.copy(phong10)
+    shuffled.images = np.ascontiguousarray(phong10.images[:, :, perm])
+    shuffled.depth = np.ascontiguousarray(phong10.depth[:, perm])
+    shuffled.mask = phong10.mask[:, perm]
+    shuffled.K = phong10.K
+    pts = phong10.points[:, perm]
+    shuffled.__dict__["points"] = np.ascontiguousarray(pts)
+    out = relight(shuffled, lights, method="depth")
+    assert np.allclose(out, ref[:, perm], rtol=EXACT_REL, atol=EXACT_REL * ref.max())

@@ -15,7 +15,7 @@ import numpy as np
 from numba import types
 from numba.extending import overload
 
-from .triangulation import OUTSIDE, locate_ray
+from .triangulation import OUTSIDE, _weakest, locate_ray
 
 __all__ = ["F16_TABLE", "superpose", "depth_relight", "NO_DEPTH", "CLAMPED", "MISSED", "OUTSIDE"]
 
@@ -40,8 +40,15 @@ def _decode(v, table):  # pragma: no cover - replaced by the overload below insi
 def _decode_impl(v, table):
     # chosen at compile time: float16 bits go through the table, floats pass through
     if isinstance(v, types.Integer):
-        return lambda v, table: table[v]
+        return lambda v, table: _f16(v)
     return lambda v, table: np.float32(v)
+
+
+@nb.njit(inline="always")
+def _f16(h):
+    """float16 bits -> float32 (finite values): move the bits into place, rebias the exponent by 2^112."""
+    u = np.uint32(((np.uint32(h) & np.uint32(0x7FFF)) << np.uint32(13)) | ((np.uint32(h) & np.uint32(0x8000)) << np.uint32(16)))
+    return u.view(np.float32) * np.float32(5.192296858534828e33)
 
 
 @nb.njit(inline="always")
@@ -199,10 +206,101 @@ def _dist2(rel, i, m0, m1, m2):
     return e0 * e0 + e1 * e1 + e2 * e2
 
 
+# LLVM may contract a*b+c into FMAs and take reciprocals; it may not assume
+# the absence of NaN or inf (the kernels test for NaN depth).
+FASTMATH = {"contract", "arcp", "nsz", "afn"}
+FAST_STEPS = 4  # walk steps the affine fast path takes before handing the pixel to the general walk
+
+
+def ray_planes(tri, lights):
+    """Per light and triangle, the depth method's ray test as four affine functions of the surface point.
+
+    For a surface point ``m`` (relative to the centre) and a light at ``L``
+    (relative to the centre), the ray ``m + s (L - m)`` meets the plane
+    ``n . x = o`` of a facet at ``X = h / (n . (L - m))`` with
+    ``h = (n . L - o) m + (o - n . m) L``: linear in ``m``.  So the facet's
+    barycentric coordinates, unnormalised (``M^-1 h``, summing to
+    ``n . (L - m)``), are ``A m + b`` with ``A = M^-1 ((n . L - o) I - L n^T)``
+    and ``b = o M^-1 L``.  A directional light (unit direction ``u``) is the
+    same with ``n . u`` for ``n . L - o`` and ``u`` for ``L``.  The fourth row
+    is ``o - n . m``, positive when ``m`` lies inside the facet's plane.
+
+    Returns
+    -------
+    planes : (L, T, 4, 4) float64, rows ``(a0, a1, a2, c)``: ``value = a . m + c``
+    """
+    kinds, vec = lights["kinds"], lights["vec"]
+    n, off, minv = tri.normal, tri.offset, tri.minv
+    planes = np.empty((len(kinds), len(off), 4, 4))
+    eye = np.eye(3)
+    for li in range(len(kinds)):
+        v = vec[li]
+        g = n @ v - (off if kinds[li] == 0 else 0.0)
+        b = g[:, None, None] * eye - v[None, :, None] * n[:, None, :]
+        planes[li, :, :3, :3] = minv @ b
+        planes[li, :, :3, 3] = off[:, None] * (minv @ v)
+        planes[li, :, 3, :3] = -n
+        planes[li, :, 3, 3] = off
+    return planes
+
+
+@nb.njit(inline="always")
+def _ray_test(planes, li, t, m0, m1, m2):
+    """:func:`ray_planes` at ``m``: ``(o - n . m, w0, w1, w2)``.  Indexed, not sliced: a slice is a
+    reference-counted view, and two threads counting references to one array contend for it."""
+    return (planes[li, t, 3, 0] * m0 + planes[li, t, 3, 1] * m1 + planes[li, t, 3, 2] * m2 + planes[li, t, 3, 3],
+            planes[li, t, 0, 0] * m0 + planes[li, t, 0, 1] * m1 + planes[li, t, 0, 2] * m2 + planes[li, t, 0, 3],
+            planes[li, t, 1, 0] * m0 + planes[li, t, 1, 1] * m1 + planes[li, t, 1, 2] * m2 + planes[li, t, 1, 3],
+            planes[li, t, 2, 0] * m0 + planes[li, t, 2, 1] * m1 + planes[li, t, 2, 2] * m2 + planes[li, t, 2, 3])
+
+
 @nb.njit(inline="always", error_model="numpy")
-def _pixel_light(valid, m0, m1, m2, li, kinds, lvec, lnrm, lrd, fb_idx, fb_w, radius, dmin, tprev,
+def _fast_walk(planes, li, t, nbr, m0, m1, m2, dd):
+    """Walk from triangle ``t`` by the affine ray test; ``t = -1`` when the general walk must decide."""
+    for _ in range(FAST_STEPS):
+        k, w0, w1, w2 = _ray_test(planes, li, t, m0, m1, m2)
+        s = w0 + w1 + w2
+        if k <= 0.0 or s <= 0.0 or s * s <= 1e-18 * dd:
+            break  # as locate_ray: parallel or beyond the facet
+        tol = -1e-12 * (abs(w0) + abs(w1) + abs(w2))
+        if w0 >= tol and w1 >= tol and w2 >= tol:
+            return t, max(w0, 0.0), max(w1, 0.0), max(w2, 0.0)
+        t = nbr[t, _weakest(w0, w1, w2)]
+        if t < 0:
+            break
+    return -1, 0.0, 0.0, 0.0
+
+
+@nb.njit(inline="always", error_model="numpy")
+def _pixel_light(valid, m0, m1, m2, li, kinds, lvec, lnrm, lrd, fb_idx, fb_w, radius, dmin, tprev, planes,
                  minv, nbr, tris, dirs, rel, normal, offset, seed, cube_n):
-    """Light ``li`` at one pixel: corners and weights, the fixed-distance ones where depth cannot serve."""
+    """Light ``li`` at one pixel: corners and weights, the fixed-distance ones where depth cannot serve.
+
+    Most pixels take the fast path: the walk starts at the previous pixel's
+    triangle and tests it with :func:`ray_planes` (no square root, no
+    division).  Pixels it cannot settle (first of a row, clamped or missed
+    lights, the region's edge, long walks) go through :func:`depth_sample`;
+    both give the same triangle and weights.
+    """
+    if valid and tprev[li] >= 0:
+        if kinds[li] == 0:
+            d0, d1, d2 = lvec[li, 0] - m0, lvec[li, 1] - m1, lvec[li, 2] - m2
+            dd = d0 * d0 + d1 * d1 + d2 * d2
+            denom = dd
+        else:
+            d0, d1, d2 = lvec[li, 0], lvec[li, 1], lvec[li, 2]
+            dd = 1.0
+            denom = lrd[li] * lrd[li]
+        if dd >= dmin * dmin:
+            t, w0, w1, w2 = _fast_walk(planes, li, tprev[li], nbr, m0, m1, m2, dd)
+            if t >= 0:
+                tprev[li] = t
+                scale = 1.0 / ((w0 + w1 + w2) * denom)
+                if lnrm[li, 0] != 0.0 or lnrm[li, 1] != 0.0 or lnrm[li, 2] != 0.0:
+                    scale *= 4.0 * max(0.0, -(lnrm[li, 0] * d0 + lnrm[li, 1] * d1 + lnrm[li, 2] * d2)) / math.sqrt(dd)
+                i0, i1, i2 = tris[t, 0], tris[t, 1], tris[t, 2]
+                return (i0, i1, i2, w0 * scale * _dist2(rel, i0, m0, m1, m2),
+                        w1 * scale * _dist2(rel, i1, m0, m1, m2), w2 * scale * _dist2(rel, i2, m0, m1, m2), 0)
     flag = NO_DEPTH
     i0, i1, i2 = -1, -1, -1
     w0 = w1 = w2 = 0.0
@@ -217,36 +315,103 @@ def _pixel_light(valid, m0, m1, m2, li, kinds, lvec, lnrm, lrd, fb_idx, fb_w, ra
     return i0, i1, i2, w0, w1, w2, flag
 
 
-@nb.njit(parallel=True, cache=True, error_model="numpy")
+@nb.njit(parallel=True, cache=True, error_model="numpy", fastmath=FASTMATH)
 def _depth_kernel(pts, step, y0, y1, center, radius, dmin, kinds, lvec, lnrm, lrd, inten, fb_idx, fb_w,
-                  minv, nbr, tris, dirs, rel, normal, offset, seed, cube_n, stack, table, out, flags):
+                  planes, minv, nbr, tris, dirs, rel, normal, offset, seed, cube_n, stack, table, out, flags):
+    """Rows ``y0:y1`` of the output, one light at a time along each row.
+
+    Along a row the ray from each pixel mostly meets the previous pixel's
+    triangle, so that triangle's ray test, corners and image rows are held
+    while it lasts; a pixel outside it walks on (:func:`_fast_walk`) or, when
+    that cannot settle it, goes through :func:`_pixel_light`'s general path.
+    """
     ho, wo, cout = out.shape
     cin = stack.shape[3]
     nl = kinds.shape[0]
+    d2min = dmin * dmin
     for yo in nb.prange(y0, y1):
         y = yo * step
-        tprev = np.full(nl, -1, np.int64)  # each light's triangle at the previous pixel: walks start there
         for xo in range(wo):
-            x = xo * step
-            p0 = pts[y, x, 0]
-            m0 = p0 - center[0]
-            m1 = pts[y, x, 1] - center[1]
-            m2 = pts[y, x, 2] - center[2]
-            valid = p0 == p0 and pts[y, x, 2] > 0.0
-            fl = 0
+            flags[yo, xo] = 0
             for c in range(cout):
                 out[yo, xo, c] = 0.0
-            for li in range(nl):
-                i0, i1, i2, w0, w1, w2, f = _pixel_light(
-                    valid, m0, m1, m2, li, kinds, lvec, lnrm, lrd, fb_idx, fb_w, radius, dmin, tprev,
-                    minv, nbr, tris, dirs, rel, normal, offset, seed, cube_n)
-                fl |= f
-                for c in range(cout):
-                    ci = c if cin > 1 else 0
-                    v = (w0 * _get(stack, table, i0, y, x, ci) + w1 * _get(stack, table, i1, y, x, ci)
-                         + w2 * _get(stack, table, i2, y, x, ci))
-                    out[yo, xo, c] += np.float32(v) * inten[li, c]
-            flags[yo, xo] = fl
+        tprev = np.full(nl, -1, np.int64)
+        for li in range(nl):
+            point = kinds[li] == 0
+            lambertian = lnrm[li, 0] != 0.0 or lnrm[li, 1] != 0.0 or lnrm[li, 2] != 0.0
+            l0, l1, l2 = lvec[li, 0], lvec[li, 1], lvec[li, 2]
+            rd2 = lrd[li] * lrd[li]
+            t = -1  # the held triangle
+            i0 = i1 = i2 = 0
+            r00 = r01 = r02 = r10 = r11 = r12 = r20 = r21 = r22 = 0.0
+            for xo in range(wo):
+                x = xo * step
+                m0 = pts[y, x, 0] - center[0]
+                m1 = pts[y, x, 1] - center[1]
+                m2 = pts[y, x, 2] - center[2]
+                valid = m0 == m0 and pts[y, x, 2] > 0.0
+                held = False
+                if valid and t >= 0:
+                    if point:
+                        d0, d1, d2 = l0 - m0, l1 - m1, l2 - m2
+                        dd = d0 * d0 + d1 * d1 + d2 * d2
+                        denom = dd
+                    else:
+                        d0, d1, d2 = l0, l1, l2
+                        dd = 1.0
+                        denom = rd2
+                    if dd >= d2min:
+                        k, w0, w1, w2 = _ray_test(planes, li, t, m0, m1, m2)
+                        sw = w0 + w1 + w2
+                        tol = -1e-12 * (abs(w0) + abs(w1) + abs(w2))
+                        held = (k > 0.0 and sw > 0.0 and sw * sw > 1e-18 * dd
+                                and w0 >= tol and w1 >= tol and w2 >= tol)
+                        if not held:
+                            tn, w0, w1, w2 = _fast_walk(planes, li, t, nbr, m0, m1, m2, dd)
+                            if tn >= 0:
+                                held = True
+                                t = tn
+                                i0, i1, i2 = tris[t, 0], tris[t, 1], tris[t, 2]
+                                r00, r01, r02 = rel[i0, 0], rel[i0, 1], rel[i0, 2]
+                                r10, r11, r12 = rel[i1, 0], rel[i1, 1], rel[i1, 2]
+                                r20, r21, r22 = rel[i2, 0], rel[i2, 1], rel[i2, 2]
+                        if held:
+                            w0, w1, w2 = max(w0, 0.0), max(w1, 0.0), max(w2, 0.0)
+                            sc = 1.0 / ((w0 + w1 + w2) * denom)
+                            if lambertian:
+                                sc *= 4.0 * max(0.0, -(lnrm[li, 0] * d0 + lnrm[li, 1] * d1 + lnrm[li, 2] * d2)) \
+                                    / math.sqrt(dd)
+                            e0, e1, e2 = r00 - m0, r01 - m1, r02 - m2
+                            w0 *= sc * (e0 * e0 + e1 * e1 + e2 * e2)
+                            e0, e1, e2 = r10 - m0, r11 - m1, r12 - m2
+                            w1 *= sc * (e0 * e0 + e1 * e1 + e2 * e2)
+                            e0, e1, e2 = r20 - m0, r21 - m1, r22 - m2
+                            w2 *= sc * (e0 * e0 + e1 * e1 + e2 * e2)
+                            for c in range(cout):
+                                ci = c if cin > 1 else 0
+                                v = (w0 * _get(stack, table, i0, y, x, ci) + w1 * _get(stack, table, i1, y, x, ci)
+                                     + w2 * _get(stack, table, i2, y, x, ci))
+                                out[yo, xo, c] += np.float32(v) * inten[li, c]
+                if not held:
+                    tprev[li] = t
+                    j0, j1, j2, w0, w1, w2, f = _pixel_light(
+                        valid, m0, m1, m2, li, kinds, lvec, lnrm, lrd, fb_idx, fb_w, radius, dmin, tprev, planes,
+                        minv, nbr, tris, dirs, rel, normal, offset, seed, cube_n)
+                    flags[yo, xo] |= f
+                    for c in range(cout):
+                        ci = c if cin > 1 else 0
+                        v = (w0 * _get(stack, table, j0, y, x, ci) + w1 * _get(stack, table, j1, y, x, ci)
+                             + w2 * _get(stack, table, j2, y, x, ci))
+                        out[yo, xo, c] += np.float32(v) * inten[li, c]
+                    tn = tprev[li]  # the triangle the general walk ended in (-1: none)
+                    if tn >= 0 and tn != t:
+                        t = tn
+                        i0, i1, i2 = tris[t, 0], tris[t, 1], tris[t, 2]
+                        r00, r01, r02 = rel[i0, 0], rel[i0, 1], rel[i0, 2]
+                        r10, r11, r12 = rel[i1, 0], rel[i1, 1], rel[i1, 2]
+                        r20, r21, r22 = rel[i2, 0], rel[i2, 1], rel[i2, 2]
+                    elif tn < 0:
+                        t = -1
 
 
 def depth_relight(stack, pts, tri, lights, *, step=1, dmin):
@@ -270,10 +435,11 @@ def depth_relight(stack, pts, tri, lights, *, step=1, dmin):
     cout = lights["inten"].shape[1]
     out = np.empty((ho, wo, cout), np.float32)
     flags = np.zeros((ho, wo), np.uint8)
+    planes = ray_planes(tri, lights)
     for y0, y1, release in _bands(stack, ho, step):
         _depth_kernel(pts, step, y0, y1, tri.center, tri.radius, float(dmin), lights["kinds"],
                       lights["vec"], lights["nrm"], lights["rd"], lights["inten"], lights["fb_idx"],
-                      lights["fb_w"], tri.minv, tri.nbr, tri.tris, tri.dirs, tri.rel, tri.normal, tri.offset,
+                      lights["fb_w"], planes, tri.minv, tri.nbr, tri.tris, tri.dirs, tri.rel, tri.normal, tri.offset,
                       tri.seed, tri.cube_n, stack, _table(stack), out, flags)
         release()
     return out, flags
@@ -306,7 +472,7 @@ def _bands(stack, ho, step):
 
 
 @nb.njit(parallel=True, cache=True, error_model="numpy")
-def _depth_weights_kernel(pts, center, radius, dmin, kinds, lvec, lnrm, lrd, fb_idx, fb_w,
+def _depth_weights_kernel(pts, center, radius, dmin, kinds, lvec, lnrm, lrd, fb_idx, fb_w, planes,
                           minv, nbr, tris, dirs, rel, normal, offset, seed, cube_n, idx, wts, flags):
     h, w = pts.shape[:2]
     nl = kinds.shape[0]
@@ -320,7 +486,7 @@ def _depth_weights_kernel(pts, center, radius, dmin, kinds, lvec, lnrm, lrd, fb_
             fl = 0
             for li in range(nl):
                 i0, i1, i2, w0, w1, w2, f = _pixel_light(
-                    valid, m0, m1, m2, li, kinds, lvec, lnrm, lrd, fb_idx, fb_w, radius, dmin, tprev,
+                    valid, m0, m1, m2, li, kinds, lvec, lnrm, lrd, fb_idx, fb_w, radius, dmin, tprev, planes,
                     minv, nbr, tris, dirs, rel, normal, offset, seed, cube_n)
                 fl |= f
                 idx[li, y, x, 0], idx[li, y, x, 1], idx[li, y, x, 2] = i0, i1, i2
@@ -342,7 +508,8 @@ def depth_weights(dataset, lights):
     flags = np.zeros((h, w), np.uint8)
     from .methods import MIN_DISTANCE_FRACTION
     _depth_weights_kernel(pts, tri.center, tri.radius, MIN_DISTANCE_FRACTION * tri.radius, lights["kinds"],
-                          lights["vec"], lights["nrm"], lights["rd"], lights["fb_idx"], lights["fb_w"], tri.minv,
+                          lights["vec"], lights["nrm"], lights["rd"], lights["fb_idx"], lights["fb_w"],
+                          ray_planes(tri, lights), tri.minv,
                           tri.nbr, tri.tris, tri.dirs, tri.rel, tri.normal, tri.offset, tri.seed, tri.cube_n,
                           idx, wts, flags)
     return idx, wts

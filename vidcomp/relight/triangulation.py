@@ -406,18 +406,25 @@ def locate_ray(m0, m1, m2, u0, u1, u2, q0, q1, q2, t0, minv, nbr, tris, dirs, no
         nu = normal[t, 0] * u0 + normal[t, 1] * u1 + normal[t, 2] * u2
         k = offset[t] - (normal[t, 0] * m0 + normal[t, 1] * m1 + normal[t, 2] * m2)
         if nu <= 1e-9 or k <= 0.0:
-            break  # ray (nearly) parallel to this facet or starting beyond it: decide on the sphere point
-        h0, h1, h2 = nu * m0 + k * u0, nu * m1 + k * u1, nu * m2 + k * u2
-        w0 = minv[t, 0, 0] * h0 + minv[t, 0, 1] * h1 + minv[t, 0, 2] * h2
-        w1 = minv[t, 1, 0] * h0 + minv[t, 1, 1] * h1 + minv[t, 1, 2] * h2
-        w2 = minv[t, 2, 0] * h0 + minv[t, 2, 1] * h1 + minv[t, 2, 2] * h2
-        tol = -1e-12 * (abs(w0) + abs(w1) + abs(w2))
-        if w0 >= tol and w1 >= tol and w2 >= tol:
-            w0 = max(w0, 0.0)
-            w1 = max(w1, 0.0)
-            w2 = max(w2, 0.0)
-            tot = w0 + w1 + w2
-            return t, w0 / tot, w1 / tot, w2 / tot, 0
+            # the ray is (nearly) parallel to this facet or starts beyond its plane, as it may for a
+            # facet far from the hit: walk on toward the sphere point instead
+            w0 = minv[t, 0, 0] * q0 + minv[t, 0, 1] * q1 + minv[t, 0, 2] * q2
+            w1 = minv[t, 1, 0] * q0 + minv[t, 1, 1] * q1 + minv[t, 1, 2] * q2
+            w2 = minv[t, 2, 0] * q0 + minv[t, 2, 1] * q1 + minv[t, 2, 2] * q2
+            if min(w0, w1, w2) >= -1e-12 * (abs(w0) + abs(w1) + abs(w2)):
+                break  # the sphere point is in this very facet: decide on it
+        else:
+            h0, h1, h2 = nu * m0 + k * u0, nu * m1 + k * u1, nu * m2 + k * u2
+            w0 = minv[t, 0, 0] * h0 + minv[t, 0, 1] * h1 + minv[t, 0, 2] * h2
+            w1 = minv[t, 1, 0] * h0 + minv[t, 1, 1] * h1 + minv[t, 1, 2] * h2
+            w2 = minv[t, 2, 0] * h0 + minv[t, 2, 1] * h1 + minv[t, 2, 2] * h2
+            tol = -1e-12 * (abs(w0) + abs(w1) + abs(w2))
+            if w0 >= tol and w1 >= tol and w2 >= tol:
+                w0 = max(w0, 0.0)
+                w1 = max(w1, 0.0)
+                w2 = max(w2, 0.0)
+                tot = w0 + w1 + w2
+                return t, w0 / tot, w1 / tot, w2 / tot, 0
         slot = _weakest(w0, w1, w2)
         nxt = nbr[t, slot]
         if nxt < 0:
