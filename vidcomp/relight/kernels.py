@@ -40,15 +40,8 @@ def _decode(v, table):  # pragma: no cover - replaced by the overload below insi
 def _decode_impl(v, table):
     # chosen at compile time: float16 bits go through the table, floats pass through
     if isinstance(v, types.Integer):
-        return lambda v, table: _f16(v)
+        return lambda v, table: table[v]
     return lambda v, table: np.float32(v)
-
-
-@nb.njit(inline="always")
-def _f16(h):
-    """float16 bits -> float32 (finite values): move the bits into place, rebias the exponent by 2^112."""
-    u = np.uint32(((np.uint32(h) & np.uint32(0x7FFF)) << np.uint32(13)) | ((np.uint32(h) & np.uint32(0x8000)) << np.uint32(16)))
-    return u.view(np.float32) * np.float32(5.192296858534828e33)
 
 
 @nb.njit(inline="always")
