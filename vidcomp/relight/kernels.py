@@ -308,103 +308,139 @@ def _pixel_light(valid, m0, m1, m2, li, kinds, lvec, lnrm, lrd, fb_idx, fb_w, ra
     return i0, i1, i2, w0, w1, w2, flag
 
 
+CHUNK = 32  # pixels tested at once against the held triangle (one vectorised loop)
+
+
+@nb.njit(inline="always")
+def _gather_add(stack, table, out, inten, li, yo, xo, y, x, i0, i1, i2, w0, w1, w2, cin, cout):
+    """Add light ``li``'s share at one pixel (the first light writes: no zeroing pass)."""
+    for c in range(cout):
+        ci = c if cin > 1 else 0
+        v = np.float32(w0 * _get(stack, table, i0, y, x, ci) + w1 * _get(stack, table, i1, y, x, ci)
+                       + w2 * _get(stack, table, i2, y, x, ci)) * inten[li, c]
+        if li == 0:
+            out[yo, xo, c] = v
+        else:
+            out[yo, xo, c] += v
+
+
 @nb.njit(parallel=True, cache=True, error_model="numpy", fastmath=FASTMATH)
 def _depth_kernel(pts, step, y0, y1, center, radius, dmin, kinds, lvec, lnrm, lrd, inten, fb_idx, fb_w,
                   planes, minv, nbr, tris, dirs, rel, normal, offset, seed, cube_n, stack, table, out, flags):
     """Rows ``y0:y1`` of the output, one light at a time along each row.
 
     Along a row the ray from each pixel mostly meets the previous pixel's
-    triangle, so that triangle's ray test, corners and image rows are held
-    while it lasts; a pixel outside it walks on (:func:`_fast_walk`) or, when
-    that cannot settle it, goes through :func:`_pixel_light`'s general path.
+    triangle, so that triangle is held: the next :data:`CHUNK` pixels are
+    tested against it and weighted in one branch-free loop the compiler
+    vectorises (:func:`ray_planes`: no square root, one division), and the
+    run of pixels it holds is gathered.  The first pixel it does not hold
+    walks on (:func:`_fast_walk`) or, when that cannot settle it, goes
+    through :func:`_pixel_light`'s general path; both give the same triangle
+    and weights as the vectorised test.
     """
     ho, wo, cout = out.shape
     cin = stack.shape[3]
     nl = kinds.shape[0]
     d2min = dmin * dmin
+    c0, c1, c2 = center[0], center[1], center[2]
     for yo in nb.prange(y0, y1):
         y = yo * step
-        for xo in range(wo):
-            flags[yo, xo] = 0
-            for c in range(cout):
-                out[yo, xo, c] = 0.0
+        flags[yo, :] = 0
         tprev = np.full(nl, -1, np.int64)
+        held = np.empty(CHUNK, np.uint8)
+        cw = np.empty((3, CHUNK))
         for li in range(nl):
-            point = kinds[li] == 0
+            pf = 1.0 if kinds[li] == 0 else 0.0  # point light: d = L - m; directional: d = u, |d| = 1
             lambertian = lnrm[li, 0] != 0.0 or lnrm[li, 1] != 0.0 or lnrm[li, 2] != 0.0
+            e0, e1, e2 = lnrm[li, 0], lnrm[li, 1], lnrm[li, 2]
             l0, l1, l2 = lvec[li, 0], lvec[li, 1], lvec[li, 2]
             rd2 = lrd[li] * lrd[li]
             t = -1  # the held triangle
             i0 = i1 = i2 = 0
-            r00 = r01 = r02 = r10 = r11 = r12 = r20 = r21 = r22 = 0.0
-            for xo in range(wo):
-                x = xo * step
-                m0 = pts[y, x, 0] - center[0]
-                m1 = pts[y, x, 1] - center[1]
-                m2 = pts[y, x, 2] - center[2]
-                valid = m0 == m0 and pts[y, x, 2] > 0.0
-                held = False
-                if valid and t >= 0:
-                    if point:
-                        d0, d1, d2 = l0 - m0, l1 - m1, l2 - m2
-                        dd = d0 * d0 + d1 * d1 + d2 * d2
-                        denom = dd
-                    else:
-                        d0, d1, d2 = l0, l1, l2
-                        dd = 1.0
-                        denom = rd2
-                    if dd >= d2min:
-                        k, w0, w1, w2 = _ray_test(planes, li, t, m0, m1, m2)
+            xo = 0
+            while xo < wo:
+                if t >= 0:
+                    n = min(CHUNK, wo - xo)
+                    k30, k31, k32, k33 = planes[li, t, 3, 0], planes[li, t, 3, 1], planes[li, t, 3, 2], planes[li, t, 3, 3]
+                    a00, a01, a02, a03 = planes[li, t, 0, 0], planes[li, t, 0, 1], planes[li, t, 0, 2], planes[li, t, 0, 3]
+                    a10, a11, a12, a13 = planes[li, t, 1, 0], planes[li, t, 1, 1], planes[li, t, 1, 2], planes[li, t, 1, 3]
+                    a20, a21, a22, a23 = planes[li, t, 2, 0], planes[li, t, 2, 1], planes[li, t, 2, 2], planes[li, t, 2, 3]
+                    r00, r01, r02 = rel[i0, 0], rel[i0, 1], rel[i0, 2]
+                    r10, r11, r12 = rel[i1, 0], rel[i1, 1], rel[i1, 2]
+                    r20, r21, r22 = rel[i2, 0], rel[i2, 1], rel[i2, 2]
+                    for k in range(n):
+                        x = np.uint64((xo + k) * step)  # unsigned indices: no wraparound test, so it vectorises
+                        ku = np.uint64(k)
+                        m0 = pts[y, x, 0] - c0
+                        m1 = pts[y, x, 1] - c1
+                        m2 = pts[y, x, 2] - c2
+                        d0, d1, d2 = l0 - pf * m0, l1 - pf * m1, l2 - pf * m2
+                        dd = pf * (d0 * d0 + d1 * d1 + d2 * d2) + (1.0 - pf)
+                        kk = k30 * m0 + k31 * m1 + k32 * m2 + k33
+                        w0 = a00 * m0 + a01 * m1 + a02 * m2 + a03
+                        w1 = a10 * m0 + a11 * m1 + a12 * m2 + a13
+                        w2 = a20 * m0 + a21 * m1 + a22 * m2 + a23
                         sw = w0 + w1 + w2
                         tol = -1e-12 * (abs(w0) + abs(w1) + abs(w2))
-                        held = (k > 0.0 and sw > 0.0 and sw * sw > 1e-18 * dd
-                                and w0 >= tol and w1 >= tol and w2 >= tol)
-                        if not held:
-                            tn, w0, w1, w2 = _fast_walk(planes, li, t, nbr, m0, m1, m2, dd)
-                            if tn >= 0:
-                                held = True
-                                t = tn
-                                i0, i1, i2 = tris[t, 0], tris[t, 1], tris[t, 2]
-                                r00, r01, r02 = rel[i0, 0], rel[i0, 1], rel[i0, 2]
-                                r10, r11, r12 = rel[i1, 0], rel[i1, 1], rel[i1, 2]
-                                r20, r21, r22 = rel[i2, 0], rel[i2, 1], rel[i2, 2]
-                        if held:
-                            w0, w1, w2 = max(w0, 0.0), max(w1, 0.0), max(w2, 0.0)
-                            sc = 1.0 / ((w0 + w1 + w2) * denom)
+                        # NaN depth fails every comparison, so it is never held
+                        held[ku] = ((pts[y, x, 2] > 0.0) & (dd >= d2min) & (kk > 0.0) & (sw > 0.0)
+                                   & (sw * sw > 1e-18 * dd) & (w0 >= tol) & (w1 >= tol) & (w2 >= tol))
+                        w0 = w0 if w0 > 0.0 else 0.0  # (a select; max() does not vectorise)
+                        w1 = w1 if w1 > 0.0 else 0.0
+                        w2 = w2 if w2 > 0.0 else 0.0
+                        sc = 1.0 / ((w0 + w1 + w2) * (pf * dd + (1.0 - pf) * rd2))
+                        if lambertian:
+                            cosine = -(e0 * d0 + e1 * d1 + e2 * d2)
+                            sc *= 4.0 * (cosine if cosine > 0.0 else 0.0) / math.sqrt(dd)
+                        q0, q1, q2 = r00 - m0, r01 - m1, r02 - m2
+                        cw[0, ku] = w0 * sc * (q0 * q0 + q1 * q1 + q2 * q2)
+                        q0, q1, q2 = r10 - m0, r11 - m1, r12 - m2
+                        cw[1, ku] = w1 * sc * (q0 * q0 + q1 * q1 + q2 * q2)
+                        q0, q1, q2 = r20 - m0, r21 - m1, r22 - m2
+                        cw[2, ku] = w2 * sc * (q0 * q0 + q1 * q1 + q2 * q2)
+                    k = 0
+                    while k < n and held[k]:
+                        _gather_add(stack, table, out, inten, li, yo, xo + k, y, (xo + k) * step, i0, i1, i2,
+                                    cw[0, k], cw[1, k], cw[2, k], cin, cout)
+                        k += 1
+                    xo += k
+                    if k == n:
+                        continue
+                # pixel xo is not held: walk on from the held triangle, or the general path
+                x = xo * step
+                m0 = pts[y, x, 0] - c0
+                m1 = pts[y, x, 1] - c1
+                m2 = pts[y, x, 2] - c2
+                valid = m0 == m0 and pts[y, x, 2] > 0.0
+                walked = False
+                if valid and t >= 0:
+                    d0, d1, d2 = l0 - pf * m0, l1 - pf * m1, l2 - pf * m2
+                    dd = pf * (d0 * d0 + d1 * d1 + d2 * d2) + (1.0 - pf)
+                    if dd >= d2min:
+                        tn, w0, w1, w2 = _fast_walk(planes, li, t, nbr, m0, m1, m2, dd)
+                        if tn >= 0:
+                            walked = True
+                            t = tn
+                            i0, i1, i2 = tris[t, 0], tris[t, 1], tris[t, 2]
+                            sc = 1.0 / ((w0 + w1 + w2) * (pf * dd + (1.0 - pf) * rd2))
                             if lambertian:
-                                sc *= 4.0 * max(0.0, -(lnrm[li, 0] * d0 + lnrm[li, 1] * d1 + lnrm[li, 2] * d2)) \
-                                    / math.sqrt(dd)
-                            e0, e1, e2 = r00 - m0, r01 - m1, r02 - m2
-                            w0 *= sc * (e0 * e0 + e1 * e1 + e2 * e2)
-                            e0, e1, e2 = r10 - m0, r11 - m1, r12 - m2
-                            w1 *= sc * (e0 * e0 + e1 * e1 + e2 * e2)
-                            e0, e1, e2 = r20 - m0, r21 - m1, r22 - m2
-                            w2 *= sc * (e0 * e0 + e1 * e1 + e2 * e2)
-                            for c in range(cout):
-                                ci = c if cin > 1 else 0
-                                v = (w0 * _get(stack, table, i0, y, x, ci) + w1 * _get(stack, table, i1, y, x, ci)
-                                     + w2 * _get(stack, table, i2, y, x, ci))
-                                out[yo, xo, c] += np.float32(v) * inten[li, c]
-                if not held:
+                                sc *= 4.0 * max(0.0, -(e0 * d0 + e1 * d1 + e2 * d2)) / math.sqrt(dd)
+                            _gather_add(stack, table, out, inten, li, yo, xo, y, x, i0, i1, i2,
+                                        w0 * sc * _dist2(rel, i0, m0, m1, m2), w1 * sc * _dist2(rel, i1, m0, m1, m2),
+                                        w2 * sc * _dist2(rel, i2, m0, m1, m2), cin, cout)
+                if not walked:
                     tprev[li] = t
                     j0, j1, j2, w0, w1, w2, f = _pixel_light(
                         valid, m0, m1, m2, li, kinds, lvec, lnrm, lrd, fb_idx, fb_w, radius, dmin, tprev, planes,
                         minv, nbr, tris, dirs, rel, normal, offset, seed, cube_n)
                     flags[yo, xo] |= f
-                    for c in range(cout):
-                        ci = c if cin > 1 else 0
-                        v = (w0 * _get(stack, table, j0, y, x, ci) + w1 * _get(stack, table, j1, y, x, ci)
-                             + w2 * _get(stack, table, j2, y, x, ci))
-                        out[yo, xo, c] += np.float32(v) * inten[li, c]
-                    tn = tprev[li]  # the triangle the general walk ended in (-1: none)
-                    if tn >= 0 and tn != t:
-                        t = tn
+                    _gather_add(stack, table, out, inten, li, yo, xo, y, x, j0, j1, j2, w0, w1, w2, cin, cout)
+                    # hold the triangle the general walk ended in; after a projection the next pixel
+                    # is likely outside too, and its general walk then starts from the seed at once
+                    t = tprev[li] if f & OUTSIDE == 0 else -1
+                    if t >= 0:
                         i0, i1, i2 = tris[t, 0], tris[t, 1], tris[t, 2]
-                        r00, r01, r02 = rel[i0, 0], rel[i0, 1], rel[i0, 2]
-                        r10, r11, r12 = rel[i1, 0], rel[i1, 1], rel[i1, 2]
-                        r20, r21, r22 = rel[i2, 0], rel[i2, 1], rel[i2, 2]
-                    elif tn < 0:
-                        t = -1
+                xo += 1
 
 
 def depth_relight(stack, pts, tri, lights, *, step=1, dmin):
@@ -428,6 +464,9 @@ def depth_relight(stack, pts, tri, lights, *, step=1, dmin):
     cout = lights["inten"].shape[1]
     out = np.empty((ho, wo, cout), np.float32)
     flags = np.zeros((ho, wo), np.uint8)
+    if len(lights["kinds"]) == 0:  # the kernel's first light writes the output
+        out[...] = 0.0
+        return out, flags
     planes = ray_planes(tri, lights)
     for y0, y1, release in _bands(stack, ho, step):
         _depth_kernel(pts, step, y0, y1, tri.center, tri.radius, float(dmin), lights["kinds"],
