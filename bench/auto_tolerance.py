@@ -20,7 +20,6 @@ import argparse
 import sys
 from pathlib import Path
 
-import numpy as np
 from _common import machine, timeit
 
 HERE = Path(__file__).resolve().parent
@@ -62,7 +61,7 @@ def main():
     for cases in (sample_cases(), analytic_cases()):
         for scene, name, ds, lights, truth in cases:
             depth = vc.relight(ds, lights, method="depth")
-            t_depth, _ = timeit(lambda: vc.relight(ds, lights, method="depth"), repeat=5)
+            t_depth, _ = timeit(lambda ds=ds, lights=lights: vc.relight(ds, lights, method="depth"), repeat=5)
             for tol in tols:
                 img, info = vc.relight(ds, lights, method="auto", tolerance=tol, return_info=True)
                 diff = _gray_levels(img, depth, ds.mask)
@@ -71,7 +70,8 @@ def main():
                 within += ok
                 if tol > 0:
                     worst = max(worst, diff / tol)
-                t_auto, _ = timeit(lambda: vc.relight(ds, lights, method="auto", tolerance=tol), repeat=5)
+                t_auto, _ = timeit(lambda ds=ds, lights=lights, tol=tol: vc.relight(ds, lights, method="auto", tolerance=tol),
+                                   repeat=5)
                 print(f"| {scene} | {name} | {tol:g} | {info.method} | {diff:.2f} | {'yes' if ok else 'NO'} | "
                       f"{_gray_levels(img, truth, ds.mask):.2f} | {t_auto / t_depth:.2f} |", flush=True)
     print(f"\n{within} of {total} choices within the tolerance; the largest difference was "

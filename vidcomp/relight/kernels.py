@@ -308,7 +308,10 @@ def _pixel_light(valid, m0, m1, m2, li, kinds, lvec, lnrm, lrd, fb_idx, fb_w, ra
     return i0, i1, i2, w0, w1, w2, flag
 
 
-CHUNK = 32  # pixels tested at once against the held triangle (one vectorised loop)
+# pixels tested at once against the held triangle (one vectorised loop): the chunk
+# doubles while the triangle holds all of it and falls back after a break, so short
+# runs (small images, many lights' edges) waste little
+CHUNK_MIN, CHUNK = 8, 64
 
 
 @nb.njit(inline="always")
@@ -358,9 +361,10 @@ def _depth_kernel(pts, step, y0, y1, center, radius, dmin, kinds, lvec, lnrm, lr
             t = -1  # the held triangle
             i0 = i1 = i2 = 0
             xo = 0
+            chunk = CHUNK_MIN
             while xo < wo:
                 if t >= 0:
-                    n = min(CHUNK, wo - xo)
+                    n = min(chunk, wo - xo)
                     k30, k31, k32, k33 = planes[li, t, 3, 0], planes[li, t, 3, 1], planes[li, t, 3, 2], planes[li, t, 3, 3]
                     a00, a01, a02, a03 = planes[li, t, 0, 0], planes[li, t, 0, 1], planes[li, t, 0, 2], planes[li, t, 0, 3]
                     a10, a11, a12, a13 = planes[li, t, 1, 0], planes[li, t, 1, 1], planes[li, t, 1, 2], planes[li, t, 1, 3]
@@ -405,7 +409,9 @@ def _depth_kernel(pts, step, y0, y1, center, radius, dmin, kinds, lvec, lnrm, lr
                         k += 1
                     xo += k
                     if k == n:
+                        chunk = min(2 * chunk, CHUNK)
                         continue
+                    chunk = CHUNK_MIN
                 # pixel xo is not held: walk on from the held triangle, or the general path
                 x = xo * step
                 m0 = pts[y, x, 0] - c0
