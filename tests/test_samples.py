@@ -49,6 +49,17 @@ def test_auto_reports_its_choice(statue):
     assert info.method == "depth" and any("auto chose 'depth'" in n for n in info.notes)
 
 
+@pytest.mark.parametrize("name,tolerance", [("area", 5.0), ("between_1", 10.0), ("directional", 20.0),
+                                            ("between_0", 1.0), ("near_0", 3.0)])
+def test_auto_lands_within_its_tolerance_on_every_pixel(statue, name, tolerance):
+    """auto decides on every 4th pixel; its promise holds on all of them.  The first three cases
+    overshot (by up to 3%) before auto kept its estimate 3 standard errors below the tolerance."""
+    from vidcomp.relight.methods import _gray_levels
+    lights, _ = _case(name)
+    img, info = vc.relight(statue, lights, method="auto", tolerance=tolerance, return_info=True)
+    assert _gray_levels(img, vc.relight(statue, lights, method="depth"), statue.mask) <= tolerance
+
+
 def test_background_dataset_matches(statue):
     bg = vc.load_dataset(statue.background)
     assert bg.images.shape == statue.images.shape

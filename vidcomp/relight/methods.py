@@ -18,6 +18,7 @@
 from __future__ import annotations
 
 import logging
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -43,6 +44,8 @@ MIN_DISTANCE_FRACTION = 0.01
 AUTO_TOLERANCE = 1.0
 # auto: evaluate the candidates on every AUTO_STEP-th pixel (1/16 of the cost).
 AUTO_STEP = 4
+# auto: a candidate's sub-sampled mean plus this many standard errors must be within the tolerance.
+AUTO_MARGIN = 3.0
 
 
 def validate_method(name: str) -> str:
@@ -173,12 +176,17 @@ def _run(dataset, la, method, *, step=1):
     return (out[::step, ::step] if step > 1 else out), None
 
 
-def _gray_levels(a, b, mask):
-    """Mean absolute difference of two linear images in 8-bit sRGB levels, over ``mask``."""
+def _level_differences(a, b, mask):
+    """Per-pixel absolute difference of two linear images in 8-bit sRGB levels (channel mean), in ``mask``."""
     da = np.clip(eotf_inverse_sRGB(a), 0, 1) * 255.0
     db = np.clip(eotf_inverse_sRGB(b), 0, 1) * 255.0
-    d = np.abs(da - db).mean(axis=2)
-    return float(d[mask].mean()) if mask.any() else 0.0
+    return np.abs(da - db).mean(axis=2)[mask]
+
+
+def _gray_levels(a, b, mask):
+    """Mean absolute difference of two linear images in 8-bit sRGB levels, over ``mask``."""
+    d = _level_differences(a, b, mask)
+    return float(d.mean()) if d.size else 0.0
 
 
 def relight(dataset, lights, *, method: str = "auto", tolerance: float = AUTO_TOLERANCE,
@@ -285,9 +293,14 @@ def _choose(dataset, la, tolerance, info):
         if cand == reference:
             break
         img, _ = _run(dataset, la, cand, step=AUTO_STEP)
-        err = _gray_levels(img, ref, mask)
+        d = _level_differences(img, ref, mask)
+        err = float(d.mean()) if d.size else 0.0
         info.auto_errors[cand] = err
-        if err <= tolerance:
+        # the sub-sampled mean estimates the full picture's: accept only when it is below
+        # the tolerance by AUTO_MARGIN standard errors (bench/auto_tolerance.md: without
+        # the margin 3 of 112 choices overshot, by up to 3%)
+        bound = err + AUTO_MARGIN * (float(d.std()) / math.sqrt(d.size) if d.size > 1 else 0.0)
+        if bound <= tolerance:
             chosen = cand
             break
     msg = (f"auto chose '{chosen}' (tolerance {tolerance:g} gray levels; measured against {reference}: "
