@@ -70,3 +70,35 @@ def test_compositor_on_torch_matches_numpy():
     for i in (0, 12):
         a, b = ref.frame(frames[i], lights[i]), got.frame(frames[i], lights[i])
         assert np.abs(a.astype(int) - b.astype(int)).max() <= 1 and np.mean(a != b) < 0.01
+
+
+@pytest.mark.parametrize("device", DEVICES)
+def test_depth_geometry_on_the_device_matches_the_cpu_kernel(device, phong10, phong_scene):
+    """The device tests every triangle at once; the CPU kernel walks.  Same triangles, same weights,
+    on near, far, directional and Lambertian-area lights, a light outside the sampled region (the
+    CPU path projects those pixels) and pixels without depth."""
+    import copy
+    from vidcomp.relight.kernels import depth_weights
+    from vidcomp.relight.methods import _light_arrays, expand_lights
+    from vidcomp.synthetic import angles_to_dirs
+    c, r = phong_scene.center, phong_scene.light_radius
+    lights = [vc.PointLight(c + 0.3 * r * angles_to_dirs(12.0, 40.0), 1.0),
+              vc.PointLight(c + 3.0 * r * angles_to_dirs(-50.0, 20.0), 9.0),
+              vc.DirectionalLight(angles_to_dirs(30.0, 75.0), 1.0),
+              vc.PointLight(c + r * angles_to_dirs(0.0, -60.0), 1.0),   # below the sampled quarter sphere
+              vc.AreaLight(c + 0.5 * r * angles_to_dirs(-20.0, 50.0), [0.05, 0, 0], [0, 0.05, 0], 1.0,
+                           emission="lambertian")]
+    ds = copy.copy(phong10)
+    ds.images = phong10.images.astype(np.float16).view(np.uint16)  # as packed: the device holds float16
+    pts = phong10.points.copy()
+    pts[10:14, 20:60] = np.nan
+    ds.__dict__["points"] = pts
+    la = _light_arrays(ds, expand_lights(ds, lights), 1)
+    ref_i, ref_w = depth_weights(ds, la)
+    got_i, got_w = (t.cpu().numpy() for t in TorchRelighter(ds, device).depth_geometry(la))
+    same = (got_i == ref_i).all(-1)
+    assert same.mean() > 0.999                      # ties on shared edges may name the neighbour
+    assert np.allclose(got_w[same], ref_w[same], rtol=1e-5, atol=1e-6 * ref_w.max())
+    ref = vc.relight(ds, lights, method="depth")
+    got = TorchRelighter(ds, device).relight(lights, method="depth").cpu().numpy()
+    assert np.allclose(got, ref, rtol=REL, atol=REL * ref.max())

@@ -3,10 +3,13 @@
 Same pictures as the numpy path (``tests/backend``): superposition is the
 same weighted sum of the same float16 images, the ratio the same formula,
 and the 8-bit encode the same exact threshold count (``torch.searchsorted``
-on the encoded-midpoint thresholds).  The per-pixel depth geometry (a
-data-dependent walk) stays in the numba kernel; its weights are computed on
-the CPU and the gathers run on the device: this is said, not hidden
-(:attr:`TorchRelighter.notes`).
+on the encoded-midpoint thresholds).  The depth method's geometry runs
+on the device too: the ray test of every triangle is affine in the surface
+point (:func:`vidcomp.relight.kernels.ray_planes`), so each pixel's triangle
+is found by testing them all at once, a dense product instead of the CPU
+kernel's walk.  Pixels no triangle holds (the ray leaves the sampled region
+and is projected, the light is clamped, no depth) are few; their weights
+come from the CPU kernel.
 
 Torch code follows its input's device; tensors are created on ``device`` once.
 """
@@ -71,12 +74,7 @@ class TorchRelighter:
             return self.superpose(idx, coef)
         if method != "depth":
             raise ValueError(f"torch backend: method {method!r} (auto is resolved by the caller)")
-        from ..relight.kernels import depth_weights
-        idx, w = depth_weights(ds, la)            # (L, H, W, 3) int32 / float32 on the CPU
-        if "depth geometry on the CPU" not in self.notes:
-            self.notes.append("depth geometry on the CPU")
-        idx_t = torch.as_tensor(idx.astype(np.int64), device=self.device)
-        w_t = torch.as_tensor(w, device=self.device)
+        idx_t, w_t = self.depth_geometry(la)
         inten = torch.as_tensor(la["inten"], device=self.device)  # (L, Cout)
         h, wd = ds.height, ds.width
         out = torch.zeros((h, wd, cout), device=self.device)
@@ -89,6 +87,71 @@ class TorchRelighter:
                 acc = acc + w_t[li, ..., k:k + 1] * vals
             out += acc * inten[li] if acc.shape[2] == cout else acc[..., :1] * inten[li]
         return out
+
+
+    # elements of the (pixels, triangles, 4) ray-test block evaluated at once
+    BLOCK_ELEMENTS = 2 ** 24
+
+    def depth_geometry(self, la):
+        """Depth-method corners and weights on the device: idx (L, H, W, 3) int64, w (L, H, W, 3) float32.
+
+        The same triangles and weights as :func:`vidcomp.relight.kernels.depth_weights` (float64, the same
+        inside test); pixels that no triangle holds get theirs from that CPU kernel.
+        """
+        torch = _torch()
+        from ..relight.kernels import depth_weights, ray_planes
+        from ..relight.methods import MIN_DISTANCE_FRACTION
+        ds = self.dataset
+        tri = ds.triangulation
+        dev, f64 = self.device, torch.float64
+        if not hasattr(self, "_geometry"):
+            pts = ds.points.reshape(-1, 3).astype(np.float64)
+            valid = np.isfinite(pts[:, 0]) & (pts[:, 2] > 0.0)
+            self._geometry = (torch.as_tensor(np.where(valid[:, None], pts - tri.center, 0.0), device=dev),
+                              torch.as_tensor(valid, device=dev), torch.as_tensor(tri.tris.astype(np.int64), device=dev),
+                              torch.as_tensor(tri.rel, device=dev))
+        m, valid, tris, rel = self._geometry
+        planes = torch.as_tensor(ray_planes(tri, la), device=dev)       # (L, T, 4, 4)
+        npx, nt = m.shape[0], planes.shape[1]
+        d2min = (MIN_DISTANCE_FRACTION * tri.radius) ** 2
+        idx = torch.empty((len(la["kinds"]), npx, 3), dtype=torch.int64, device=dev)
+        wts = torch.empty((len(la["kinds"]), npx, 3), dtype=torch.float32, device=dev)
+        block = max(1, self.BLOCK_ELEMENTS // (4 * nt))
+        for li in range(len(la["kinds"])):
+            point = la["kinds"][li] == 0
+            lv = torch.as_tensor(la["vec"][li], dtype=f64, device=dev)
+            nrm = la["nrm"][li]
+            for a in range(0, npx, block):
+                mb = m[a:a + block]
+                v = torch.einsum("trc,pc->ptr", planes[li, :, :, :3], mb) + planes[li, :, :, 3]  # (P, T, 4)
+                w3, k = v[..., :3], v[..., 3]
+                sw = w3.sum(-1)
+                d = lv - mb if point else lv.expand_as(mb)
+                dd = (d * d).sum(-1) if point else torch.ones_like(mb[:, 0])
+                tol = -1e-12 * w3.abs().sum(-1)
+                inside = (k > 0) & (sw > 0) & (sw * sw > 1e-18 * dd[:, None]) & (w3 >= tol[..., None]).all(-1)
+                found = inside.any(-1) & valid[a:a + block] & (dd >= d2min)
+                t = inside.to(torch.uint8).argmax(-1)                                      # first holding triangle
+                w = w3.gather(1, t[:, None, None].expand(-1, 1, 3))[:, 0].clamp(min=0.0)
+                denom = dd if point else torch.full_like(dd, float(la["rd"][li]) ** 2)
+                sc = 1.0 / (w.sum(-1) * denom).clamp(min=1e-300)
+                if np.any(nrm != 0.0):
+                    sc = sc * 4.0 * (-(d @ torch.as_tensor(nrm, dtype=f64, device=dev))).clamp(min=0.0) / dd.sqrt()
+                corners = tris[t]                                                          # (P, 3)
+                dist2 = ((rel[corners] - mb[:, None, :]) ** 2).sum(-1)
+                idx[li, a:a + block] = corners
+                wts[li, a:a + block] = (w * sc[:, None] * dist2).float()
+                rest = torch.nonzero(~found).flatten()
+                if len(rest):  # the CPU kernel's general path: projection, clamping, no depth
+                    rest = rest + a
+                    r = rest.cpu().numpy()
+                    sub = {key: (val[li:li + 1] if isinstance(val, np.ndarray) and val.shape[:1] == (len(la["kinds"]),)
+                                 else val) for key, val in la.items()}
+                    ci, cw = depth_weights(ds, sub, ds.points.reshape(1, -1, 3)[:, r])
+                    idx[li, rest] = torch.as_tensor(ci[0, 0].astype(np.int64), device=dev)
+                    wts[li, rest] = torch.as_tensor(cw[0, 0], device=dev)
+        h, wd = ds.height, ds.width
+        return idx.reshape(-1, h, wd, 3), wts.reshape(-1, h, wd, 3)
 
 
 def torch_composite(frame_u8, obj, bg, noise, alpha, region, *, transfer="srgb"):

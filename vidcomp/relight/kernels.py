@@ -532,13 +532,14 @@ def _depth_weights_kernel(pts, center, radius, dmin, kinds, lvec, lnrm, lrd, fb_
             flags[y, x] = fl
 
 
-def depth_weights(dataset, lights):
+def depth_weights(dataset, lights, pts=None):
     """Per-pixel depth-method corners and weights: idx (L, H, W, 3) int32, w (L, H, W, 3) float32.
 
-    The same geometry as :func:`depth_relight` (used by the torch backend, whose gathers run on the device).
+    The same geometry as :func:`depth_relight`.  ``pts`` (H, W, 3), default the
+    dataset's own surface points, may be any array of points (e.g. (1, n, 3)).
     """
     tri = dataset.triangulation
-    pts = dataset.points
+    pts = dataset.points if pts is None else np.ascontiguousarray(pts, dtype=np.float32)
     h, w = pts.shape[:2]
     nl = len(lights["kinds"])
     idx = np.empty((nl, h, w, 3), np.int32)
