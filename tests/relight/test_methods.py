@@ -211,8 +211,10 @@ def test_depth_does_not_depend_on_pixel_order(phong10, phong_scene):
     import copy
     lights = [PointLight(phong_scene.center + 0.3 * phong_scene.light_radius * angles_to_dirs(12.0, 40.0), 1.0),
               PointLight(phong_scene.center + 1.7 * phong_scene.light_radius * angles_to_dirs(-50.0, 20.0), 1.0),
-              DirectionalLight(angles_to_dirs(30.0, 75.0), 1.0)]
-    ref = relight(phong10, lights, method="depth")
+              DirectionalLight(angles_to_dirs(30.0, 75.0), 1.0),
+              AreaLight(phong_scene.center + 0.5 * phong_scene.light_radius * angles_to_dirs(-20.0, 50.0),
+                        [0.05, 0, 0], [0, 0.05, 0], [1.0, 0.5, 0.25], emission="lambertian")]
+    ref = relight(phong10, lights, method="depth")  # a grey dataset under an RGB light: 3 channels
     perm = np.random.default_rng(3).permutation(phong10.width)
     shuffled = copy.copy(phong10)
     shuffled.images = np.ascontiguousarray(phong10.images[:, :, perm])
@@ -223,3 +225,17 @@ def test_depth_does_not_depend_on_pixel_order(phong10, phong_scene):
     shuffled.__dict__["points"] = np.ascontiguousarray(pts)
     out = relight(shuffled, lights, method="depth")
     assert np.allclose(out, ref[:, perm], rtol=EXACT_REL, atol=EXACT_REL * ref.max())
+
+
+def test_depth_subsampled_is_the_full_picture_subsampled(phong10, phong_scene):
+    """auto evaluates depth on every 4th pixel; those pixels must be exactly the full picture's."""
+    from vidcomp.relight.kernels import depth_relight
+    from vidcomp.relight.methods import MIN_DISTANCE_FRACTION, _light_arrays, expand_lights
+    lights = [PointLight(phong_scene.center + 0.3 * phong_scene.light_radius * angles_to_dirs(12.0, 40.0), 1.0),
+              PointLight(phong_scene.center + phong_scene.light_radius * angles_to_dirs(0.0, -60.0), 1.0)]
+    la = _light_arrays(phong10, expand_lights(phong10, lights), 1)
+    tri = phong10.triangulation
+    full, ff = depth_relight(phong10.images, phong10.points, tri, la, dmin=MIN_DISTANCE_FRACTION * tri.radius)
+    sub, fs = depth_relight(phong10.images, phong10.points, tri, la, step=4, dmin=MIN_DISTANCE_FRACTION * tri.radius)
+    assert np.allclose(sub, full[::4, ::4], rtol=EXACT_REL, atol=EXACT_REL * full.max())
+    assert np.array_equal(fs, ff[::4, ::4])
