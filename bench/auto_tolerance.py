@@ -76,6 +76,24 @@ def main():
                       f"{_gray_levels(img, truth, ds.mask):.2f} | {t_auto / t_depth:.2f} |", flush=True)
     print(f"\n{within} of {total} choices within the tolerance; the largest difference was "
           f"{worst:.2f}x its (non-zero) tolerance.")
+    decision_cost()
+
+
+def decision_cost(size=(1280, 720)):
+    """What auto's decision costs at video size, next to the methods it chooses between (same run)."""
+    from relight_speed import build
+    ds = build(*size, 10.0)
+    c = ds.center
+    _ = ds.points, ds.triangulation
+    print(f"\nauto's cost at {size[0]}x{size[1]} (analytic scene, 10-degree sampling), ms per image, same run:\n")
+    print("| light | auto chose | auto | barycentric | depth |")
+    print("|---|---|---|---|---|")
+    for name, frac in (("at the light sphere", 1.0), ("near, R/3", 1 / 3)):
+        lights = [vc.PointLight(c + frac * ds.radius * angles_to_dirs(12.3, 31.2), frac ** 2)]
+        _, info = vc.relight(ds, lights, method="auto", return_info=True)
+        t = {m: timeit(lambda m=m: vc.relight(ds, lights, method=m))[0] for m in ("auto", "barycentric", "depth")}
+        print(f"| {name} | {info.method} | {1e3 * t['auto']:.1f} | {1e3 * t['barycentric']:.1f} | "
+              f"{1e3 * t['depth']:.1f} |", flush=True)
 
 
 if __name__ == "__main__":

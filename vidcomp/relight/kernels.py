@@ -17,7 +17,7 @@ from numba.extending import overload
 
 from .triangulation import OUTSIDE, _weakest, locate_ray
 
-__all__ = ["F16_TABLE", "superpose", "depth_relight", "NO_DEPTH", "CLAMPED", "MISSED", "OUTSIDE"]
+__all__ = ["F16_TABLE", "superpose", "superpose_sub", "depth_relight", "NO_DEPTH", "CLAMPED", "MISSED", "OUTSIDE"]
 
 NO_DEPTH = 2  # pixel without geometry: fixed-distance weights used
 CLAMPED = 4   # light closer to the surface point than the minimum distance
@@ -90,6 +90,32 @@ def _superpose(stack, idx, ctile, out):
             for i in range(n):
                 acc[i] += cj[i] * vals[i]
         out[y] = acc.reshape(w, c)
+
+
+@nb.njit(parallel=True, cache=True)
+def _superpose_sub(stack, idx, coef, step, table, out):
+    ho, wo, cout = out.shape
+    cin = stack.shape[3]
+    for yo in nb.prange(ho):
+        for xo in range(wo):
+            for c in range(cout):
+                ci = c if cin > 1 else 0
+                acc = np.float32(0.0)
+                for j in range(idx.shape[0]):
+                    acc += coef[j, c] * _get(stack, table, idx[j], yo * step, xo * step, ci)
+                out[yo, xo, c] = acc
+
+
+def superpose_sub(stack, idx, coef, step):
+    """:func:`superpose` on every ``step``-th pixel in each direction (auto's sub-sampled evaluation).
+
+    Returns (ceil(H/step), ceil(W/step), Cout) float32; reads only those pixels.
+    """
+    n, h, w, _ = stack.shape
+    coef = np.ascontiguousarray(coef, dtype=np.float32)
+    out = np.empty((-(-h // step), -(-w // step), coef.shape[1]), np.float32)
+    _superpose_sub(stack, np.ascontiguousarray(idx, dtype=np.int64), coef, step, _table(stack), out)
+    return out
 
 
 def superpose(stack, idx, coef, out=None):

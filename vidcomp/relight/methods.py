@@ -26,7 +26,7 @@ import numpy as np
 from ..colour import eotf_inverse_sRGB
 from ..errors import InputError
 from ..lights import AreaLight, DirectionalLight, EnvironmentLight, PointLight
-from .kernels import CLAMPED, MISSED, NO_DEPTH, OUTSIDE, depth_relight, superpose
+from .kernels import CLAMPED, MISSED, NO_DEPTH, OUTSIDE, depth_relight, superpose, superpose_sub
 
 __all__ = ["relight", "RelightInfo", "METHODS", "validate_method", "MIN_DISTANCE_FRACTION",
            "AUTO_TOLERANCE", "AUTO_STEP", "expand_lights"]
@@ -167,20 +167,24 @@ def _run(dataset, la, method, *, step=1):
                                    dmin=MIN_DISTANCE_FRACTION * dataset.triangulation.radius)
         return out, flags
     idx, coef = _fixed(dataset, la, method)
+    stack = dataset.images
     compressed = getattr(dataset, "compressed", None)
     if compressed is not None:  # superpose k + 1 principal images instead of the dataset's own
         stack, coef = compressed.superposition(idx, coef)
-        out = superpose(stack, np.arange(len(stack)), coef)
-    else:
-        out = superpose(dataset.images, idx, coef)
-    return (out[::step, ::step] if step > 1 else out), None
+        idx = np.arange(len(stack))
+    if step > 1:  # auto's sub-sampled evaluation: read only the pixels it compares
+        return superpose_sub(stack, idx, coef, step), None
+    return superpose(stack, idx, coef), None
+
+
+def _levels(a, mask):
+    """8-bit sRGB levels (unrounded, clipped to 0..255) of a linear image's pixels in ``mask``: (n, C)."""
+    return np.clip(eotf_inverse_sRGB(np.minimum(a[mask], 1.0)), 0, 1) * np.float32(255.0)
 
 
 def _level_differences(a, b, mask):
     """Per-pixel absolute difference of two linear images in 8-bit sRGB levels (channel mean), in ``mask``."""
-    da = np.clip(eotf_inverse_sRGB(a), 0, 1) * 255.0
-    db = np.clip(eotf_inverse_sRGB(b), 0, 1) * 255.0
-    return np.abs(da - db).mean(axis=2)[mask]
+    return np.abs(_levels(a, mask) - _levels(b, mask)).mean(axis=1)
 
 
 def _gray_levels(a, b, mask):
@@ -288,12 +292,13 @@ def _choose(dataset, la, tolerance, info):
         mask = np.isfinite(dataset.depth[::AUTO_STEP, ::AUTO_STEP])
     else:
         mask = np.ones(ref.shape[:2], bool)
+    ref_levels = _levels(ref, mask)
     chosen = reference
     for cand in ("nearest", "barycentric"):
         if cand == reference:
             break
         img, _ = _run(dataset, la, cand, step=AUTO_STEP)
-        d = _level_differences(img, ref, mask)
+        d = np.abs(_levels(img, mask) - ref_levels).mean(axis=1)
         err = float(d.mean()) if d.size else 0.0
         info.auto_errors[cand] = err
         # the sub-sampled mean estimates the full picture's: accept only when it is below
