@@ -239,3 +239,19 @@ def test_depth_subsampled_is_the_full_picture_subsampled(phong10, phong_scene):
     sub, fs = depth_relight(phong10.images, phong10.points, tri, la, step=4, dmin=MIN_DISTANCE_FRACTION * tri.radius)
     assert np.allclose(sub, full[::4, ::4], rtol=EXACT_REL, atol=EXACT_REL * full.max())
     assert np.array_equal(fs, ff[::4, ::4])
+
+
+@pytest.mark.parametrize("packed", [False, True])
+def test_superposition_subsampled_is_the_full_picture_subsampled(phong10, phong_scene, packed):
+    """auto's candidates read only every 4th pixel; those must be the full picture's pixels."""
+    import copy
+    from vidcomp.relight.methods import _light_arrays, _run, expand_lights
+    ds = copy.copy(phong10)
+    if packed:
+        ds.images = phong10.images.astype(np.float16).view(np.uint16)
+    lights = [PointLight(phong_scene.center + phong_scene.light_radius * angles_to_dirs(12.0, 40.0), [1.0, 0.5, 2.0])]
+    la = _light_arrays(ds, expand_lights(ds, lights), 3)   # a grey dataset under an RGB light
+    for method in ("nearest", "barycentric"):
+        full, _ = _run(ds, la, method)
+        sub, _ = _run(ds, la, method, step=4)
+        assert np.allclose(sub, full[::4, ::4], rtol=EXACT_REL, atol=EXACT_REL * full.max())
