@@ -117,6 +117,7 @@ class TorchRelighter:
         idx = torch.empty((len(la["kinds"]), npx, 3), dtype=torch.int64, device=dev)
         wts = torch.empty((len(la["kinds"]), npx, 3), dtype=torch.float32, device=dev)
         block = max(1, self.BLOCK_ELEMENTS // (4 * nt))
+        self.cpu_pixels = 0  # pixel-lights the CPU kernel settled, last call
         for li in range(len(la["kinds"])):
             point = la["kinds"][li] == 0
             lv = torch.as_tensor(la["vec"][li], dtype=f64, device=dev)
@@ -142,6 +143,7 @@ class TorchRelighter:
                 idx[li, a:a + block] = corners
                 wts[li, a:a + block] = (w * sc[:, None] * dist2).float()
                 rest = torch.nonzero(~found).flatten()
+                self.cpu_pixels += len(rest)
                 if len(rest):  # the CPU kernel's general path: projection, clamping, no depth
                     rest = rest + a
                     r = rest.cpu().numpy()
