@@ -4,12 +4,13 @@ Same pictures as the numpy path (``tests/backend``): superposition is the
 same weighted sum of the same float16 images, the ratio the same formula,
 and the 8-bit encode the same exact threshold count (``torch.searchsorted``
 on the encoded-midpoint thresholds).  The depth method's geometry runs
-on the device too: the ray test of every triangle is affine in the surface
-point (:func:`vidcomp.relight.kernels.ray_planes`), so each pixel's triangle
-is found by testing them all at once, a dense product instead of the CPU
-kernel's walk.  Pixels no triangle holds (the ray leaves the sampled region
-and is projected, the light is clamped, no depth) are few; their weights
-come from the CPU kernel.
+on the device too: the ray test of a triangle is affine in the surface point
+(:func:`vidcomp.relight.kernels.ray_planes`), so each pixel tests a fixed set
+of candidates at once instead of walking: the triangles sharing a corner with
+the cube-map seed of the ray's sphere point.  Pixels none of them holds (the
+ray leaves the sampled region and is projected, the light is clamped, no
+depth, or the hit lies beyond the candidates) are few; their weights come
+from the CPU kernel, so the result is exact either way.
 
 Torch code follows its input's device; tensors are created on ``device`` once.
 """
@@ -89,14 +90,27 @@ class TorchRelighter:
         return out
 
 
-    # elements of the (pixels, triangles, 4) ray-test block evaluated at once
+    # elements of the (pixels, candidates, 4, 4) block of ray tests evaluated at once
     BLOCK_ELEMENTS = 2 ** 24
+
+    def _geometry_arrays(self):
+        """Surface points, validity, corners, positions, seeds and candidate rings, on the device (once)."""
+        if not hasattr(self, "_geometry"):
+            torch = _torch()
+            ds, dev = self.dataset, self.device
+            tri = ds.triangulation
+            pts = ds.points.reshape(-1, 3).astype(np.float64)
+            valid = np.isfinite(pts[:, 0]) & (pts[:, 2] > 0.0)
+            self._geometry = tuple(torch.as_tensor(a, device=dev) for a in (
+                np.where(valid[:, None], pts - tri.center, 0.0), valid, tri.tris.astype(np.int64), tri.rel,
+                tri.seed.astype(np.int64), _corner_rings(tri.tris)))
+        return self._geometry
 
     def depth_geometry(self, la):
         """Depth-method corners and weights on the device: idx (L, H, W, 3) int64, w (L, H, W, 3) float32.
 
         The same triangles and weights as :func:`vidcomp.relight.kernels.depth_weights` (float64, the same
-        inside test); pixels that no triangle holds get theirs from that CPU kernel.
+        inside test); pixels that none of their candidates holds get theirs from that CPU kernel.
         """
         torch = _torch()
         from ..relight.kernels import depth_weights, ray_planes
@@ -104,36 +118,38 @@ class TorchRelighter:
         ds = self.dataset
         tri = ds.triangulation
         dev, f64 = self.device, torch.float64
-        if not hasattr(self, "_geometry"):
-            pts = ds.points.reshape(-1, 3).astype(np.float64)
-            valid = np.isfinite(pts[:, 0]) & (pts[:, 2] > 0.0)
-            self._geometry = (torch.as_tensor(np.where(valid[:, None], pts - tri.center, 0.0), device=dev),
-                              torch.as_tensor(valid, device=dev), torch.as_tensor(tri.tris.astype(np.int64), device=dev),
-                              torch.as_tensor(tri.rel, device=dev))
-        m, valid, tris, rel = self._geometry
+        m, valid, tris, rel, seed, rings = self._geometry_arrays()
         planes = torch.as_tensor(ray_planes(tri, la), device=dev)       # (L, T, 4, 4)
-        npx, nt = m.shape[0], planes.shape[1]
+        npx, nk = m.shape[0], rings.shape[1]
         d2min = (MIN_DISTANCE_FRACTION * tri.radius) ** 2
-        idx = torch.empty((len(la["kinds"]), npx, 3), dtype=torch.int64, device=dev)
-        wts = torch.empty((len(la["kinds"]), npx, 3), dtype=torch.float32, device=dev)
-        block = max(1, self.BLOCK_ELEMENTS // (4 * nt))
+        nl = len(la["kinds"])
+        idx = torch.empty((nl, npx, 3), dtype=torch.int64, device=dev)
+        wts = torch.empty((nl, npx, 3), dtype=torch.float32, device=dev)
+        block = max(1, self.BLOCK_ELEMENTS // (16 * nk))
         self.cpu_pixels = 0  # pixel-lights the CPU kernel settled, last call
-        for li in range(len(la["kinds"])):
+        for li in range(nl):
             point = la["kinds"][li] == 0
             lv = torch.as_tensor(la["vec"][li], dtype=f64, device=dev)
             nrm = la["nrm"][li]
             for a in range(0, npx, block):
                 mb = m[a:a + block]
-                v = torch.einsum("trc,pc->ptr", planes[li, :, :, :3], mb) + planes[li, :, :, 3]  # (P, T, 4)
-                w3, k = v[..., :3], v[..., 3]
-                sw = w3.sum(-1)
                 d = lv - mb if point else lv.expand_as(mb)
                 dd = (d * d).sum(-1) if point else torch.ones_like(mb[:, 0])
+                u = d / dd.sqrt()[:, None]
+                b = (mb * u).sum(-1)
+                disc = (b * b - ((mb * mb).sum(-1) - tri.radius ** 2)).clamp(min=0.0)
+                q = mb + (disc.sqrt() - b)[:, None] * u                      # the ray's sphere point
+                cand = rings[seed[_cube_cells(torch, q, tri.cube_n)]]           # (P, K)
+                pl = planes[li][cand]                                           # (P, K, 4, 4)
+                v = torch.einsum("pkrc,pc->pkr", pl[..., :3], mb) + pl[..., 3]  # (P, K, 4)
+                w3, k = v[..., :3], v[..., 3]
+                sw = w3.sum(-1)
                 tol = -1e-12 * w3.abs().sum(-1)
                 inside = (k > 0) & (sw > 0) & (sw * sw > 1e-18 * dd[:, None]) & (w3 >= tol[..., None]).all(-1)
                 found = inside.any(-1) & valid[a:a + block] & (dd >= d2min)
-                t = inside.to(torch.uint8).argmax(-1)                                      # first holding triangle
-                w = w3.gather(1, t[:, None, None].expand(-1, 1, 3))[:, 0].clamp(min=0.0)
+                first = inside.to(torch.uint8).argmax(-1)
+                t = cand.gather(1, first[:, None])[:, 0]
+                w = w3.gather(1, first[:, None, None].expand(-1, 1, 3))[:, 0].clamp(min=0.0)
                 denom = dd if point else torch.full_like(dd, float(la["rd"][li]) ** 2)
                 sc = 1.0 / (w.sum(-1) * denom).clamp(min=1e-300)
                 if np.any(nrm != 0.0):
@@ -144,16 +160,44 @@ class TorchRelighter:
                 wts[li, a:a + block] = (w * sc[:, None] * dist2).float()
                 rest = torch.nonzero(~found).flatten()
                 self.cpu_pixels += len(rest)
-                if len(rest):  # the CPU kernel's general path: projection, clamping, no depth
+                if len(rest):  # the CPU kernel: projection, clamping, no depth, hits beyond the candidates
                     rest = rest + a
                     r = rest.cpu().numpy()
-                    sub = {key: (val[li:li + 1] if isinstance(val, np.ndarray) and val.shape[:1] == (len(la["kinds"]),)
-                                 else val) for key, val in la.items()}
+                    sub = {key: (val[li:li + 1] if isinstance(val, np.ndarray) and val.shape[:1] == (nl,) else val)
+                           for key, val in la.items()}
                     ci, cw = depth_weights(ds, sub, ds.points.reshape(1, -1, 3)[:, r])
                     idx[li, rest] = torch.as_tensor(ci[0, 0].astype(np.int64), device=dev)
                     wts[li, rest] = torch.as_tensor(cw[0, 0], device=dev)
         h, wd = ds.height, ds.width
         return idx.reshape(-1, h, wd, 3), wts.reshape(-1, h, wd, 3)
+
+
+def _corner_rings(tris):
+    """(T, K) int: for each triangle the triangles sharing a corner with it (itself first), padded with itself."""
+    by_vertex = {}
+    for t, tri in enumerate(tris.tolist()):
+        for v in tri:
+            by_vertex.setdefault(v, []).append(t)
+    rings = []
+    for t, tri in enumerate(tris.tolist()):
+        ring = [t] + sorted({u for v in tri for u in by_vertex[v]} - {t})
+        rings.append(ring)
+    k = max(len(r) for r in rings)
+    return np.array([r + [r[0]] * (k - len(r)) for r in rings], np.int64)
+
+
+def _cube_cells(torch, q, n):
+    """:func:`vidcomp.relight.triangulation._cell_index` for (P, 3) directions, on their device."""
+    a = q.abs()
+    axis = a.argmax(-1)                           # first maximum: x, then y, then z, as the CPU walk decides
+    rows = torch.arange(len(q), device=q.device)
+    mx = a[rows, axis].clamp(min=1e-300)
+    face = 2 * axis + (q[rows, axis] < 0).long()
+    ca = q[rows, (axis + 1) % 3] / mx
+    cb = q[rows, (axis + 2) % 3] / mx
+    i = ((ca + 1.0) * 0.5 * n).long().clamp(0, n - 1)
+    j = ((cb + 1.0) * 0.5 * n).long().clamp(0, n - 1)
+    return (face * n + i) * n + j
 
 
 def torch_composite(frame_u8, obj, bg, noise, alpha, region, *, transfer="srgb"):
