@@ -91,7 +91,7 @@ def decision_cost(size=(1280, 720)):
     for name, frac in (("at the light sphere", 1.0), ("near, R/3", 1 / 3)):
         lights = [vc.PointLight(c + frac * ds.radius * angles_to_dirs(12.3, 31.2), frac ** 2)]
         _, info = vc.relight(ds, lights, method="auto", return_info=True)
-        t = {m: timeit(lambda m=m: vc.relight(ds, lights, method=m))[0] for m in ("auto", "barycentric", "depth")}
+        t = {m: timeit(lambda m=m, lights=lights: vc.relight(ds, lights, method=m))[0] for m in ("auto", "barycentric", "depth")}
         print(f"| {name} | {info.method} | {1e3 * t['auto']:.1f} | {1e3 * t['barycentric']:.1f} | "
               f"{1e3 * t['depth']:.1f} |", flush=True)
 

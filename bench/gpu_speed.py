@@ -68,7 +68,6 @@ def main():
         near1 = [vc.PointLight(c + 0.2 * angles_to_dirs(12.3, 47.2), 1.0)]
         three = [vc.PointLight(c + 0.6 * d, 1.0) for d in angles_to_dirs(np.array([12.3, -33.1, 41.7]),
                                                                            np.array([31.2, 22.4, 55.5]))]
-        img_bytes = h * w * ds.channels * 2
         for lights in (near1, three):
             n_img = 3 * len(lights)
             src = rl.stack[:n_img].clone()
@@ -79,7 +78,7 @@ def main():
                 out.clone()
             t_copy = timeit(copy)
             for method in ("nearest", "barycentric", "depth"):
-                t = timeit(lambda method=method, lights=lights: rl.relight(lights, method=method))
+                t = timeit(lambda method=method, lights=lights, rl=rl: rl.relight(lights, method=method))
                 print(f"| {w}x{h} | {len(lights)} | {method} | {1e3 * t:.2f} | {1 / t:.1f} | {1e3 * t_copy:.2f} | "
                       f"{t / t_copy:.2f} |", flush=True)
         la = _light_arrays(ds, expand_lights(ds, near1), 3)
@@ -89,7 +88,7 @@ def main():
         frame = torch.randint(0, 256, (h, w, 3), dtype=torch.uint8, device=device)
         alpha = torch.zeros((h, w), device=device)
         region = torch.ones((h, w), dtype=torch.bool, device=device)
-        t_c = timeit(lambda: torch_composite(frame, obj, bg, 0.01, alpha, region))
+        t_c = timeit(lambda a=(frame, obj, bg, 0.01, alpha, region): torch_composite(*a))
         print(f"\n{w}x{h}: shadow ratio + exact 8-bit composite on the device {1e3 * t_c:.2f} ms. "
               f"{len(ds.images)} images, {len(ds.triangulation.tris)} triangles; depth, 1 near light: "
               f"{rl.cpu_pixels} of {h * w} pixels from the CPU kernel\n", flush=True)
