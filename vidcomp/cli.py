@@ -99,7 +99,7 @@ def _build_parser():
     c.add_argument("--offset", type=int, default=0, metavar="N", help="video frame i uses the lights of frame i+N")
     c.add_argument("--device", default="cpu", choices=("cpu", "cuda", "auto"),
                    help="cpu: numpy/numba (default); cuda: torch on the GPU, datasets resident there (the depth "
-                        "method's geometry stays on the CPU); auto: cuda when torch sees one")
+                        "method's geometry too, but for pixels its candidates miss); auto: cuda when torch sees one")
     c.add_argument("--crf", type=int, default=18, help="H.264 quality for video outputs (0-51, lower is better)")
     c.add_argument("--exr-layers", metavar="PATTERN",
                    help="also write a multi-layer EXR per frame (e.g. layers/%%04d.exr): RGBA composite, "

@@ -163,8 +163,7 @@ class TorchRelighter:
                 if len(rest):  # the CPU kernel: projection, clamping, no depth, hits beyond the candidates
                     rest = rest + a
                     r = rest.cpu().numpy()
-                    sub = {key: (val[li:li + 1] if isinstance(val, np.ndarray) and val.shape[:1] == (nl,) else val)
-                           for key, val in la.items()}
+                    sub = {key: val[li:li + 1] for key, val in la.items()}  # every entry is per light
                     ci, cw = depth_weights(ds, sub, ds.points.reshape(1, -1, 3)[:, r])
                     idx[li, rest] = torch.as_tensor(ci[0, 0].astype(np.int64), device=dev)
                     wts[li, rest] = torch.as_tensor(cw[0, 0], device=dev)

@@ -363,9 +363,9 @@ def _depth_kernel(pts, step, y0, y1, center, radius, dmin, kinds, lvec, lnrm, lr
     tested against it and weighted in one branch-free loop the compiler
     vectorises (:func:`ray_planes`: no square root, one division), and the
     run of pixels it holds is gathered.  The first pixel it does not hold
-    walks on (:func:`_fast_walk`) or, when that cannot settle it, goes
-    through :func:`_pixel_light`'s general path; both give the same triangle
-    and weights as the vectorised test.
+    goes to :func:`_pixel_light`, which walks on from the held triangle or,
+    when that cannot settle it, takes the general path; both give the same
+    triangle and weights as the vectorised test.
     """
     ho, wo, cout = out.shape
     cin = stack.shape[3]
@@ -438,40 +438,23 @@ def _depth_kernel(pts, step, y0, y1, center, radius, dmin, kinds, lvec, lnrm, lr
                         chunk = min(2 * chunk, CHUNK)
                         continue
                     chunk = CHUNK_MIN
-                # pixel xo is not held: walk on from the held triangle, or the general path
+                # pixel xo is not held: _pixel_light walks on from the held triangle, or takes the general path
                 x = xo * step
                 m0 = pts[y, x, 0] - c0
                 m1 = pts[y, x, 1] - c1
                 m2 = pts[y, x, 2] - c2
                 valid = m0 == m0 and pts[y, x, 2] > 0.0
-                walked = False
-                if valid and t >= 0:
-                    d0, d1, d2 = l0 - pf * m0, l1 - pf * m1, l2 - pf * m2
-                    dd = pf * (d0 * d0 + d1 * d1 + d2 * d2) + (1.0 - pf)
-                    if dd >= d2min:
-                        tn, w0, w1, w2 = _fast_walk(planes, li, t, nbr, m0, m1, m2, dd)
-                        if tn >= 0:
-                            walked = True
-                            t = tn
-                            i0, i1, i2 = tris[t, 0], tris[t, 1], tris[t, 2]
-                            sc = 1.0 / ((w0 + w1 + w2) * (pf * dd + (1.0 - pf) * rd2))
-                            if lambertian:
-                                sc *= 4.0 * max(0.0, -(e0 * d0 + e1 * d1 + e2 * d2)) / math.sqrt(dd)
-                            _gather_add(stack, table, out, inten, li, yo, xo, y, x, i0, i1, i2,
-                                        w0 * sc * _dist2(rel, i0, m0, m1, m2), w1 * sc * _dist2(rel, i1, m0, m1, m2),
-                                        w2 * sc * _dist2(rel, i2, m0, m1, m2), cin, cout)
-                if not walked:
-                    tprev[li] = t
-                    j0, j1, j2, w0, w1, w2, f = _pixel_light(
-                        valid, m0, m1, m2, li, kinds, lvec, lnrm, lrd, fb_idx, fb_w, radius, dmin, tprev, planes,
-                        minv, nbr, tris, dirs, rel, normal, offset, seed, cube_n)
-                    flags[yo, xo] |= f
-                    _gather_add(stack, table, out, inten, li, yo, xo, y, x, j0, j1, j2, w0, w1, w2, cin, cout)
-                    # hold the triangle the general walk ended in; after a projection the next pixel
-                    # is likely outside too, and its general walk then starts from the seed at once
-                    t = tprev[li] if f & OUTSIDE == 0 else -1
-                    if t >= 0:
-                        i0, i1, i2 = tris[t, 0], tris[t, 1], tris[t, 2]
+                tprev[li] = t
+                j0, j1, j2, w0, w1, w2, f = _pixel_light(
+                    valid, m0, m1, m2, li, kinds, lvec, lnrm, lrd, fb_idx, fb_w, radius, dmin, tprev, planes,
+                    minv, nbr, tris, dirs, rel, normal, offset, seed, cube_n)
+                flags[yo, xo] |= f
+                _gather_add(stack, table, out, inten, li, yo, xo, y, x, j0, j1, j2, w0, w1, w2, cin, cout)
+                # hold the triangle the walk ended in; after a projection the next pixel is
+                # likely outside too, and its general walk then starts from the seed at once
+                t = tprev[li] if f & OUTSIDE == 0 else -1
+                if t >= 0:
+                    i0, i1, i2 = tris[t, 0], tris[t, 1], tris[t, 2]
                 xo += 1
 
 

@@ -182,14 +182,9 @@ def _levels(a, mask):
     return np.clip(eotf_inverse_sRGB(np.minimum(a[mask], 1.0)), 0, 1) * np.float32(255.0)
 
 
-def _level_differences(a, b, mask):
-    """Per-pixel absolute difference of two linear images in 8-bit sRGB levels (channel mean), in ``mask``."""
-    return np.abs(_levels(a, mask) - _levels(b, mask)).mean(axis=1)
-
-
 def _gray_levels(a, b, mask):
     """Mean absolute difference of two linear images in 8-bit sRGB levels, over ``mask``."""
-    d = _level_differences(a, b, mask)
+    d = np.abs(_levels(a, mask) - _levels(b, mask))
     return float(d.mean()) if d.size else 0.0
 
 
