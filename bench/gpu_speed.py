@@ -20,11 +20,9 @@ import time
 
 import numpy as np
 from _common import machine
-from relight_speed import build
+from relight_speed import bench_lights, build
 
-import vidcomp as vc
 from vidcomp.relight.methods import _light_arrays, expand_lights
-from vidcomp.synthetic import angles_to_dirs
 
 
 def device_timer(torch, device):
@@ -64,10 +62,7 @@ def main():
         w, h = map(int, size.split("x"))
         ds = build(w, h, args.step)
         rl = TorchRelighter(ds, device)
-        c = ds.center
-        near1 = [vc.PointLight(c + 0.2 * angles_to_dirs(12.3, 47.2), 1.0)]
-        three = [vc.PointLight(c + 0.6 * d, 1.0) for d in angles_to_dirs(np.array([12.3, -33.1, 41.7]),
-                                                                           np.array([31.2, 22.4, 55.5]))]
+        near1, three = bench_lights(ds)
         for lights in (near1, three):
             n_img = 3 * len(lights)
             src = rl.stack[:n_img].clone()

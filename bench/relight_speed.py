@@ -25,6 +25,15 @@ def build(width, height, step):
     return ds
 
 
+def bench_lights(ds):
+    """The benchmarks' lights: one near point light (0.2 m from the centre) and three at 0.6 m."""
+    c = ds.center
+    near1 = [PointLight(c + 0.2 * angles_to_dirs(12.3, 47.2), 1.0)]
+    three = [PointLight(c + 0.6 * d, 1.0) for d in angles_to_dirs(np.array([12.3, -33.1, 41.7]),
+                                                                   np.array([31.2, 22.4, 55.5]))]
+    return near1, three
+
+
 def numpy_depth(ds, light):
     """Reference: the depth method in plain numpy (fancy indexing), one point light."""
     tri = ds.triangulation
@@ -58,10 +67,7 @@ def main():
     for size in args.sizes.split(","):
         w, h = map(int, size.split("x"))
         ds = build(w, h, args.step)
-        c = ds.center
-        lights3 = [PointLight(c + 0.6 * d, 1.0) for d in angles_to_dirs(np.array([12.3, -33.1, 41.7]),
-                                                                        np.array([31.2, 22.4, 55.5]))]
-        near1 = [PointLight(c + 0.2 * angles_to_dirs(12.3, 47.2), 1.0)]
+        near1, lights3 = bench_lights(ds)
         _ = ds.points, ds.triangulation
         for nl, lights in ((1, lights3[:1]), (3, lights3)):
             for method in ("nearest", "barycentric", "depth"):
