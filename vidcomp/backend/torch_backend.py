@@ -131,6 +131,7 @@ class TorchRelighter:
             point = la["kinds"][li] == 0
             lv = torch.as_tensor(la["vec"][li], dtype=f64, device=dev)
             nrm = la["nrm"][li]
+            rests = []  # pixels the candidates do not settle
             for a in range(0, npx, block):
                 mb = m[a:a + block]
                 d = lv - mb if point else lv.expand_as(mb)
@@ -158,15 +159,15 @@ class TorchRelighter:
                 dist2 = ((rel[corners] - mb[:, None, :]) ** 2).sum(-1)
                 idx[li, a:a + block] = corners
                 wts[li, a:a + block] = (w * sc[:, None] * dist2).float()
-                rest = torch.nonzero(~found).flatten()
-                self.cpu_pixels += len(rest)
-                if len(rest):  # the CPU kernel: projection, clamping, no depth, hits beyond the candidates
-                    rest = rest + a
-                    r = rest.cpu().numpy()
-                    sub = {key: val[li:li + 1] for key, val in la.items()}  # every entry is per light
-                    ci, cw = depth_weights(ds, sub, ds.points.reshape(1, -1, 3)[:, r])
-                    idx[li, rest] = torch.as_tensor(ci[0, 0].astype(np.int64), device=dev)
-                    wts[li, rest] = torch.as_tensor(cw[0, 0], device=dev)
+                rests.append(torch.nonzero(~found).flatten() + a)
+            rest = torch.cat(rests)
+            self.cpu_pixels += len(rest)
+            if len(rest):  # one CPU kernel call per light: projection, clamping, no depth, hits beyond the candidates
+                r = rest.cpu().numpy()
+                sub = {key: val[li:li + 1] for key, val in la.items()}  # every entry is per light
+                ci, cw = depth_weights(ds, sub, ds.points.reshape(1, -1, 3)[:, r])
+                idx[li, rest] = torch.as_tensor(ci[0, 0].astype(np.int64), device=dev)
+                wts[li, rest] = torch.as_tensor(cw[0, 0], device=dev)
         h, wd = ds.height, ds.width
         return idx.reshape(-1, h, wd, 3), wts.reshape(-1, h, wd, 3)
 
