@@ -165,6 +165,9 @@ def _build_parser():
                                    "(float32 for HDR beyond 65504) array that relighting memory-maps, "
                                    "reading only the pixels it needs. Used automatically while up to date.")
     k.add_argument("dataset", metavar="DATASET")
+    k.add_argument("--bits", type=int, choices=(8, 16), default=16,
+                   help="16 (default): float16 values; 8: 8-bit sRGB codes, each image scaled to its own peak "
+                        "(half the size and the bytes read; error in bench/tradeoff.md)")
     k.add_argument("--compress", metavar="pca:K",
                    help="also write a K-component PCA of the images (vidcomp.pack/pca.npz); relight and "
                         "composite use it with --compressed (fixed-distance methods)")
@@ -433,7 +436,7 @@ def _cmd_pack(args):
             raise InputError("--compress", f"must be pca:K (K components), got {args.compress!r}")
         k = int(m.group(1))
     t0 = time.perf_counter()
-    path = pack_dataset(args.dataset)
+    path = pack_dataset(args.dataset, bits=args.bits)
     log.info("%s: packed in %.1f s", path, time.perf_counter() - t0)
     if k is not None:
         p = pack_compressed(args.dataset, k)

@@ -33,6 +33,20 @@ def test_relight_matches_numpy(statue, device, method):
 
 
 @pytest.mark.parametrize("device", DEVICES)
+@pytest.mark.parametrize("method", ["barycentric", "depth"])
+def test_8bit_store_stays_8bit_and_matches_numpy(statue, device, method):
+    import dataclasses
+    from vidcomp.dataset.store import Stack8
+    ds8 = dataclasses.replace(statue, images=Stack8.encode(statue.images))
+    lights = vc.load_lights(SAMPLE / "truth" / "near_1.json")
+    ref = vc.relight(ds8, lights, method=method)
+    r = TorchRelighter(ds8, device)
+    assert r.stack.dtype == torch.uint8
+    got = r.relight(lights, method=method).cpu().numpy()
+    assert np.allclose(got, ref, rtol=REL, atol=REL * ref.max())
+
+
+@pytest.mark.parametrize("device", DEVICES)
 @pytest.mark.parametrize("transfer", ["srgb", "linear"])
 def test_composite_matches_numpy(device, transfer):
     rng = np.random.default_rng(0)

@@ -39,8 +39,12 @@ class TorchRelighter:
     def __init__(self, dataset, device="cpu"):
         torch = _torch()
         self.device = torch.device(device)
-        imgs = np.ascontiguousarray(dataset.images)
-        if imgs.dtype == np.uint16:
+        self.lut = None  # 8-bit stores stay 8-bit on the device, decoded per image through their tables
+        if hasattr(dataset.images, "lut"):
+            imgs = np.ascontiguousarray(dataset.images.codes)
+            self.lut = torch.as_tensor(dataset.images.lut, device=self.device)
+            t = torch.from_numpy(imgs)
+        elif (imgs := np.ascontiguousarray(dataset.images)).dtype == np.uint16:
             t = torch.from_numpy(imgs.view(np.float16))
         else:
             t = torch.from_numpy(imgs.astype(np.float32))
@@ -55,10 +59,16 @@ class TorchRelighter:
         torch = _torch()
         idx_t = torch.as_tensor(np.asarray(idx, np.int64), device=self.device)
         c = torch.as_tensor(np.asarray(coef, np.float32), device=self.device)  # (K, Cout)
-        imgs = self.stack.index_select(0, idx_t).float()                     # (K, H, W, Cin)
+        imgs = self._values(idx_t, self.stack.index_select(0, idx_t))        # (K, H, W, Cin)
         if imgs.shape[3] == c.shape[1]:
             return torch.einsum("kc,khwc->hwc", c, imgs)
         return torch.einsum("kc,khw->hwc", c, imgs[..., 0])
+
+    def _values(self, images, stored):
+        """Stored values (any shape, first axis matching ``images``, the image index of each) as float32."""
+        if self.lut is None:
+            return stored.float()
+        return self.lut[images.reshape((-1,) + (1,) * (stored.dim() - 1)), stored.long()]
 
     def relight(self, lights, *, method="barycentric"):
         """Relight on the device: (H, W, C) float32 tensor (same weights as :func:`vidcomp.relight`)."""
@@ -84,7 +94,8 @@ class TorchRelighter:
         for li in range(idx_t.shape[0]):
             acc = 0.0
             for k in range(3):
-                vals = flat[idx_t[li, ..., k].reshape(-1), pix].float().reshape(h, wd, -1)
+                corner = idx_t[li, ..., k].reshape(-1)
+                vals = self._values(corner, flat[corner, pix]).reshape(h, wd, -1)
                 acc = acc + w_t[li, ..., k:k + 1] * vals
             out += acc * inten[li] if acc.shape[2] == cout else acc[..., :1] * inten[li]
         return out

@@ -66,7 +66,7 @@ def pca_fit(images, k: int, *, chunk_pixels: int = 1 << 16) -> PCAImages:
 
     Parameters
     ----------
-    images : (N, H, W, C) array (float32, or float16 bits as uint16), possibly memory-mapped
+    images : (N, H, W, C) array (float32, or float16 bits as uint16) or Stack8, possibly memory-mapped
     k : int, 1 <= k < N
 
     Returns
@@ -77,21 +77,28 @@ def pca_fit(images, k: int, *, chunk_pixels: int = 1 << 16) -> PCAImages:
     n, h, w, c = images.shape
     if not 1 <= k < n:
         raise ValueError(f"k must be in 1..{n - 1}, got {k}")
-    flat = images.reshape(n, h * w * c)
+    lut = getattr(images, "lut", None)
+    flat = (images if lut is None else images.codes).reshape(n, h * w * c)
+    rows = np.arange(n)[:, None]
+
+    def columns(a):
+        block = flat[:, a:a + chunk_pixels]
+        return decode_stack(block) if lut is None else lut[rows, block]
+
     p = flat.shape[1]
     mean = np.zeros(p, np.float64)
     for a in range(0, p, chunk_pixels):
-        mean[a:a + chunk_pixels] = decode_stack(flat[:, a:a + chunk_pixels]).mean(axis=0)
+        mean[a:a + chunk_pixels] = columns(a).mean(axis=0)
     gram = np.zeros((n, n), np.float64)
     for a in range(0, p, chunk_pixels):
-        x = decode_stack(flat[:, a:a + chunk_pixels]).astype(np.float64) - mean[a:a + chunk_pixels]
+        x = columns(a).astype(np.float64) - mean[a:a + chunk_pixels]
         gram += x @ x.T
     lam, vec = np.linalg.eigh(gram)
     order = np.argsort(lam)[::-1][:k]
     lam, vec = np.maximum(lam[order], 1e-30), vec[:, order]
     basis = np.zeros((k, p), np.float32)
     for a in range(0, p, chunk_pixels):
-        x = decode_stack(flat[:, a:a + chunk_pixels]).astype(np.float64) - mean[a:a + chunk_pixels]
+        x = columns(a).astype(np.float64) - mean[a:a + chunk_pixels]
         basis[:, a:a + chunk_pixels] = (vec.T @ x) / np.sqrt(lam)[:, None]
     coeff = (vec * np.sqrt(lam)).astype(np.float32)
     return PCAImages(mean.reshape(h, w, c).astype(np.float32), basis.reshape(k, h, w, c), coeff)

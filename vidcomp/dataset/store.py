@@ -5,6 +5,11 @@
 * ``images.npy`` : (N, H, W, C), light-major, linear values as float16 (stored
   as their uint16 bits, which the kernels decode) or float32 when a value
   exceeds float16's range (65504: HDR captures).
+  With ``--bits 8`` (``pack_dataset(..., bits=8)``) it holds 8-bit sRGB codes
+  instead, each image scaled to its own peak (``scale.npy``): half the size and
+  half the bytes every method reads, at a quantisation error measured in
+  bench/tradeoff.md.  An 8-bit sRGB source (PNG) whose images peak at code 255
+  round-trips exactly.
 * ``manifest.json`` : source image paths, sizes and modification times, so a
   store that no longer matches its images is not used.
 
@@ -25,15 +30,77 @@ from pathlib import Path
 
 import numpy as np
 
-from ..colour import to_linear
+from ..colour import eotf_sRGB, to_linear
 from ..errors import InputError
 
-__all__ = ["pack_dataset", "open_pack", "pack_compressed", "open_compressed", "PACK_DIR", "F16_MAX"]
+__all__ = ["pack_dataset", "open_pack", "pack_compressed", "open_compressed", "Stack8", "encode8", "PACK_DIR",
+           "F16_MAX"]
 
 log = logging.getLogger("vidcomp")
 PACK_DIR = "vidcomp.pack"
 F16_MAX = 65504.0
 _MANIFEST_FORMAT = "vidcomp.pack/1"
+
+
+SRGB8 = eotf_sRGB(np.arange(256) / 255.0)  # an 8-bit sRGB code's linear value
+_SRGB8_EDGES = (SRGB8[:-1] + SRGB8[1:]) / 2  # linear value where the nearest code changes
+
+
+class Stack8:
+    """An 8-bit image stack: ``codes[i]`` are sRGB codes of image ``i`` divided by ``scale[i]``.
+
+    Indexing it (``stack[i]``, ``stack[a:b]``) gives linear float32 images, as a
+    float stack would; the kernels read ``codes`` and decode through ``lut``
+    ((N, 256) float32, row ``i`` = ``scale[i]`` x the sRGB decode table).
+
+    codes : (N, H, W, C) uint8, possibly memory-mapped;  scale : (N,) float32
+    """
+
+    def __init__(self, codes, scale):
+        self.codes = codes
+        self.scale = np.asarray(scale, np.float32)
+        self.lut = np.ascontiguousarray(self.scale[:, None] * SRGB8[None, :], dtype=np.float32)
+
+    shape = property(lambda self: self.codes.shape)
+    ndim = 4
+    nbytes = property(lambda self: self.codes.nbytes)
+    itemsize = 1
+
+    @classmethod
+    def encode(cls, images):
+        """A Stack8 of a stack in memory (any stack type), image by image (see :func:`encode8`)."""
+        enc = [encode8(images[i]) for i in range(len(images))]
+        return cls(np.stack([c for c, _ in enc]), np.array([s for _, s in enc], np.float32))
+
+    def __len__(self):
+        return len(self.codes)
+
+    def __getitem__(self, key):
+        key = key if isinstance(key, tuple) else (key,)
+        rows = np.arange(len(self.codes))[key[0]]
+        codes = self.codes[key]
+        if np.ndim(rows) == 0:
+            return self.lut[rows][codes]
+        out = np.empty(codes.shape, np.float32)
+        for j, r in enumerate(rows):
+            out[j] = self.lut[r][codes[j]]
+        return out
+
+    def __array__(self, dtype=None, copy=None):
+        a = self[:]
+        return a if dtype is None else a.astype(dtype)
+
+
+def encode8(img):
+    """(H, W, C) linear float -> (8-bit sRGB codes of ``img / scale``, scale); scale is the image's peak.
+
+    Each value gets the code whose decoded value is nearest in linear light.
+    Negative values (black-level noise) become code 0.
+    """
+    peak = float(np.max(img)) if img.size else 0.0
+    scale = peak if peak > 0.0 else 1.0
+    codes = np.searchsorted(_SRGB8_EDGES, np.asarray(img, np.float32) / np.float32(scale)).astype(np.uint8)
+    return codes, np.float32(scale)
 
 
 def _manifest_entries(root: Path, image_paths):
@@ -60,26 +127,37 @@ def open_pack(root: Path, image_paths):
         log.warning("%s: packed store is out of date, reading the images instead (run 'vidcomp pack' again)", d)
         return None
     try:
-        return np.load(d / "images.npy", mmap_mode="r")
+        images = np.load(d / "images.npy", mmap_mode="r")
+        if manifest.get("dtype") != "srgb8":
+            return images
+        scale = np.load(d / "scale.npy")
     except (OSError, ValueError) as exc:
         raise InputError(d / "images.npy", f"cannot map packed store ({exc})") from None
+    if images.dtype != np.uint8 or scale.shape != (len(images),) or not np.all(np.isfinite(scale) & (scale > 0)):
+        raise InputError(d / "scale.npy", "8-bit store's codes or scales are damaged; run 'vidcomp pack' again")
+    return Stack8(images, scale)
 
 
-def pack_dataset(path, *, progress=None) -> Path:
+def pack_dataset(path, *, bits=16, progress=None) -> Path:
     """Write the packed store of a dataset (atomically); returns its directory.
 
-    Images are read one at a time, so packing needs memory for one image only.
+    bits : 16 (float16; float32 where a value exceeds float16's range) or 8
+    (:class:`Stack8` codes and ``scale.npy``).  Images are read one at a time,
+    so packing needs memory for one image only.
     """
     from ..io.images import read_image
     from .format import load_dataset
+    if bits not in (8, 16):
+        raise InputError("--bits", f"must be 8 or 16, got {bits}")
     ds = load_dataset(path, images=False)
     color = json.loads((ds.root / "dataset.json").read_text()).get("color", "linear")
     final = ds.root / PACK_DIR
     tmp = Path(tempfile.mkdtemp(prefix=".vidcomp.pack.", dir=ds.root))
     try:
-        for dtype in (np.uint16, np.float32):
+        for dtype in ((np.uint8,) if bits == 8 else (np.uint16, np.float32)):
             store = None
             overflow = False
+            scale = np.ones(len(ds.image_paths), np.float32)
             for k, p in enumerate(ds.image_paths):
                 img = read_image(p, raw=True)
                 if img.shape[:2] != (ds.height, ds.width):
@@ -94,7 +172,9 @@ def pack_dataset(path, *, progress=None) -> Path:
                                                       shape=(len(ds.image_paths), ds.height, ds.width, img.shape[2]))
                 elif img.shape[2] != store.shape[3]:
                     raise InputError(p, f"image has {img.shape[2]} channels, the first image has {store.shape[3]}")
-                if dtype is np.uint16:
+                if dtype is np.uint8:
+                    store[k], scale[k] = encode8(img)
+                elif dtype is np.uint16:
                     if np.abs(img).max() > F16_MAX:
                         overflow = True
                         break
@@ -109,7 +189,10 @@ def pack_dataset(path, *, progress=None) -> Path:
             if not overflow:
                 break
             log.info("values above float16's range: packing as float32")
-        manifest = {"format": _MANIFEST_FORMAT, "dtype": "float16" if dtype is np.uint16 else "float32",
+        names = {np.uint8: "srgb8", np.uint16: "float16", np.float32: "float32"}
+        if dtype is np.uint8:
+            np.save(tmp / "scale.npy", scale)
+        manifest = {"format": _MANIFEST_FORMAT, "dtype": names[dtype],
                     "images": _manifest_entries(ds.root, ds.image_paths)}
         (tmp / "manifest.json").write_text(json.dumps(manifest))
         if final.exists():

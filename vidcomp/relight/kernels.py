@@ -1,7 +1,9 @@
 """Compiled inner loops (numba): superposition and the per-pixel depth method.
 
 Stacks are (N, H, W, C) arrays of float32, or of float16 bits as uint16
-(packed stores; numba has no float16, so a 65536-entry table decodes them).
+(packed stores; numba has no float16, so a 65536-entry table decodes them),
+or 8-bit stores (:class:`vidcomp.dataset.store.Stack8`: uint8 codes, decoded
+by a 256-entry table per image that holds the image's scale).
 Outputs are float32, linear.  Geometry is float64: lights at 1e6 m and at
 1e-3 m from a surface point must both stay finite and accurate.
 """
@@ -28,25 +30,31 @@ F16_TABLE = np.where(np.isfinite(F16_TABLE), F16_TABLE, 0.0).astype(np.float32)
 _IDENTITY = np.zeros(1, np.float32)
 
 
-def _table(stack):
-    return F16_TABLE if stack.dtype == np.uint16 else _IDENTITY
+def _raw(stack):
+    """(the array the kernels index, its decode table) for any stack."""
+    if hasattr(stack, "lut"):  # Stack8
+        return stack.codes, stack.lut
+    return stack, (F16_TABLE if stack.dtype == np.uint16 else _IDENTITY)
 
 
-def _decode(v, table):  # pragma: no cover - replaced by the overload below inside numba
-    return table[v] if np.issubdtype(type(v), np.integer) else np.float32(v)
+def _decode(v, table, i):  # pragma: no cover - replaced by the overload below inside numba
+    return np.float32(v)
 
 
 @overload(_decode, inline="always")
-def _decode_impl(v, table):
-    # chosen at compile time: float16 bits go through the table, floats pass through
+def _decode_impl(v, table, i):
+    # chosen at compile time: 8-bit codes through image i's table, float16 bits through the one table,
+    # floats pass through
+    if isinstance(v, types.Integer) and v.bitwidth == 8:
+        return lambda v, table, i: table[i, v]
     if isinstance(v, types.Integer):
-        return lambda v, table: table[v]
-    return lambda v, table: np.float32(v)
+        return lambda v, table, i: table[v]
+    return lambda v, table, i: np.float32(v)
 
 
 @nb.njit(inline="always")
 def _get(stack, table, i, y, x, c):
-    return _decode(stack[i, y, x, c], table)
+    return _decode(stack[i, y, x, c], table, i)
 
 
 @nb.njit(inline="always")
@@ -63,20 +71,29 @@ def _f16_row(bits, buf):
     return f
 
 
-def _row_values(row, buf):  # pragma: no cover - replaced by the overload below inside numba
+@nb.njit(inline="always")
+def _u8_row(codes, lut, buf):
+    for i in range(codes.shape[0]):
+        buf[i] = lut[codes[i]]
+    return buf
+
+
+def _row_values(row, buf, table, i):  # pragma: no cover - replaced by the overload below inside numba
     return row
 
 
 @overload(_row_values, inline="always")
-def _row_values_impl(row, buf):
-    # chosen at compile time: float16 bits are decoded into buf, floats are used as they are
+def _row_values_impl(row, buf, table, i):
+    # chosen at compile time: 8-bit codes and float16 bits are decoded into buf, floats are used as they are
+    if isinstance(row.dtype, types.Integer) and row.dtype.bitwidth == 8:
+        return lambda row, buf, table, i: _u8_row(row, table[i], buf)
     if isinstance(row.dtype, types.Integer):
-        return lambda row, buf: _f16_row(row, buf)
-    return lambda row, buf: row
+        return lambda row, buf, table, i: _f16_row(row, buf)
+    return lambda row, buf, table, i: row
 
 
 @nb.njit(parallel=True, cache=True)
-def _superpose(stack, idx, ctile, out):
+def _superpose(stack, table, idx, ctile, out):
     """``ctile`` (K, W * C): each image's coefficients tiled along a row, so the inner loop is a plain FMA."""
     h, w, c = out.shape
     k = idx.shape[0]
@@ -85,7 +102,7 @@ def _superpose(stack, idx, ctile, out):
         buf = np.empty(n, np.float32)
         acc = np.zeros(n, np.float32)
         for j in range(k):
-            vals = _row_values(stack[idx[j], y].reshape(n), buf)
+            vals = _row_values(stack[idx[j], y].reshape(n), buf, table, idx[j])
             cj = ctile[j]
             for i in range(n):
                 acc[i] += cj[i] * vals[i]
@@ -114,7 +131,8 @@ def superpose_sub(stack, idx, coef, step):
     n, h, w, _ = stack.shape
     coef = np.ascontiguousarray(coef, dtype=np.float32)
     out = np.empty((-(-h // step), -(-w // step), coef.shape[1]), np.float32)
-    _superpose_sub(stack, np.ascontiguousarray(idx, dtype=np.int64), coef, step, _table(stack), out)
+    arr, table = _raw(stack)
+    _superpose_sub(arr, np.ascontiguousarray(idx, dtype=np.int64), coef, step, table, out)
     return out
 
 
@@ -123,7 +141,7 @@ def superpose(stack, idx, coef, out=None):
 
     Parameters
     ----------
-    stack : (N, H, W, Cin) float32 or uint16 (float16 bits)
+    stack : (N, H, W, Cin) float32 or uint16 (float16 bits), or a Stack8
     idx : (K,) int, images used;  coef : (K, Cout) float32, their weights
     out : (H, W, Cout) float32, optional, written in place
 
@@ -145,7 +163,7 @@ def superpose(stack, idx, coef, out=None):
             out[..., c:c + 1] = superpose(stack, idx, coef[:, c:c + 1])
         return out
     ctile = np.ascontiguousarray(np.tile(coef, (1, w)))
-    _superpose(stack, idx, ctile, out)
+    _superpose(*_raw(stack), idx, ctile, out)
     return out
 
 
@@ -463,7 +481,7 @@ def depth_relight(stack, pts, tri, lights, *, step=1, dmin):
 
     Parameters
     ----------
-    stack : (N, H, W, Cin) float32 or uint16 (float16 bits)
+    stack : (N, H, W, Cin) float32 or uint16 (float16 bits), or a Stack8
     pts : (H, W, 3) float32, metres; NaN where there is no depth
     tri : LightTriangulation
     lights : dict of arrays (see :func:`vidcomp.relight.methods._light_arrays`)
@@ -487,7 +505,7 @@ def depth_relight(stack, pts, tri, lights, *, step=1, dmin):
         _depth_kernel(pts, step, y0, y1, tri.center, tri.radius, float(dmin), lights["kinds"],
                       lights["vec"], lights["nrm"], lights["rd"], lights["inten"], lights["fb_idx"],
                       lights["fb_w"], planes, tri.minv, tri.nbr, tri.tris, tri.dirs, tri.rel, tri.normal, tri.offset,
-                      tri.seed, tri.cube_n, stack, _table(stack), out, flags)
+                      tri.seed, tri.cube_n, *_raw(stack), out, flags)
         release()
     return out, flags
 
@@ -503,6 +521,7 @@ BAND_BYTES = 32 * 2 ** 20
 
 
 def _bands(stack, ho, step):
+    stack = _raw(stack)[0]
     mm = getattr(stack, "_mmap", None)
     if mm is None or not hasattr(mm, "madvise"):
         yield 0, ho, lambda: None
