@@ -1,5 +1,8 @@
 """Speed against accuracy: every method x representation x lighting kind, with the Pareto front.
 
+Representations: the float16 store (``vidcomp pack``), the 8-bit store
+(``vidcomp pack --bits 8``) and PCA with k components (``--compress pca:K``).
+
 Scenes: the physically based sample at 12-degree light sampling (committed,
 samples/statue) and, when given, denser ones made by the generator
 (``python samples/generate.py --step 6 -o /tmp/statue6 --video-frames 0``).
@@ -27,9 +30,10 @@ sys.path.insert(0, str(HERE.parent))
 import vidcomp as vc  # noqa: E402
 from vidcomp.colour import eotf_inverse_sRGB  # noqa: E402
 from vidcomp.dataset.compress import pca_fit  # noqa: E402
+from vidcomp.dataset.store import Stack8  # noqa: E402
 
 KINDS = {"between": ["between_0", "between_1", "between_2"], "near R/3": ["near_0", "near_1", "near_2"],
-         "several": ["several"], "area": ["area"], "directional": ["directional"]}
+         "several": ["several"], "area": ["area"], "directional": ["directional"], "environment": ["environment"]}
 
 
 def metrics(img, truth, mask):
@@ -57,9 +61,13 @@ def main():
     for scene in map(Path, args.scene):
         ds = vc.load_dataset(scene / "dataset")
         step = round(np.degrees(ds.triangulation.spacing))
-        img_bytes = ds.width * ds.height * ds.channels * 2
-        reps = [("float16", None)] + [(f"PCA k={k}", k) for k in (16, 32) if k < len(ds.positions)]
-        for rep, k in reps:
+        f16 = np.ascontiguousarray(ds.images) if ds.images.dtype == np.uint16 else \
+            np.asarray(ds.images, np.float32).astype(np.float16).view(np.uint16)
+        reps = [("float16", None, f16), ("8-bit", None, Stack8.encode(f16.view(np.float16).astype(np.float32)))]
+        reps += [(f"PCA k={k}", k, f16) for k in (16, 32) if k < len(ds.positions)]
+        for rep, k, stack in reps:
+            ds.images = stack
+            img_bytes = ds.width * ds.height * ds.channels * (1 if rep == "8-bit" else 2)
             ds.compressed = pca_fit(ds.images, k) if k else None
             for method in ("nearest", "barycentric", "depth", "auto"):
                 if k and method == "depth":
@@ -73,7 +81,12 @@ def main():
                         errs.append(metrics(img, truth, ds.mask))
                         t, _ = timeit(lambda: vc.relight(ds, lights, method=method), repeat=5)
                         times.append(t)
-                        n_img = (k + 1) if k else (3 * max(1, len(lights)) if info.method != "nearest" else len(lights))
+                        if k:
+                            n_img = k + 1
+                        elif kind == "environment":
+                            n_img = len(ds.positions)  # its coefficients reach (nearly) every dataset light
+                        else:
+                            n_img = 3 * max(1, len(lights)) if info.method != "nearest" else len(lights)
                         touched.append(n_img * img_bytes + ds.width * ds.height * 3 * 4)
                     e = np.mean(errs, axis=0)
                     t = float(np.median(times))

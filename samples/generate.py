@@ -163,7 +163,8 @@ def light_grid(step):
 
 
 def novel_lights(step):
-    """Named ground-truth lightings: between samples, near (R/3), directional, area, several."""
+    """Named ground-truth lightings: between samples, near (R/3), directional, area, several (the environment
+    truth is :func:`write_environment_truth`)."""
     h = step / 2
     mid = angles_to_dirs(np.array([12.0 + h, -55.0 + h, 40.0 + h]) - 0.3 * step, np.array([30.0 + h, 18.0 + h, 66.0]))
     between = [{"type": "point", "position": (CENTER + RADIUS * d).round(5).tolist(), "intensity": 1.0} for d in mid]
@@ -284,6 +285,56 @@ def write_probe(root, frames_lights):
     return lens
 
 
+# The environment truth: a dim sky (brighter towards the zenith) and two soft lobes inside the sampled
+# region, in dataset-light units (radiance x solid angle = a directional light's intensity); nothing below
+# the horizon (the probe, looking up, sees the upper hemisphere and the floor blocks the rest anyway).
+ENV_LOBES = ((25.0, 35.0, 0.6, 6.0), (-55.0, 20.0, 0.4, 8.0))  # azimuth, elevation (deg), intensity, sigma (deg)
+ENV_SKY = 0.25  # the sky's total intensity over the hemisphere
+
+
+def environment_field(d):
+    """(..., 3) scene-frame unit directions -> (..., 3) radiance, dataset units per steradian."""
+    d = np.asarray(d, float)
+    up = -d[..., 1]  # elevation's sine (the scene's y points down)
+    # sky: ENV_SKY * (1 + 2 sin e) / (2 pi) * 1/2 integrates to ENV_SKY over the hemisphere
+    sky = ENV_SKY * (1 + 2 * np.clip(up, 0, 1)) / (4 * np.pi)
+    rad = sky[..., None] * np.array([0.7, 0.85, 1.0])
+    for az, el, k, sig in ENV_LOBES:
+        c = angles_to_dirs(az, el)
+        ang = np.arccos(np.clip(d @ c, -1, 1))
+        s = math.radians(sig)
+        rad += (k * np.exp(-0.5 * (ang / s) ** 2) / (2 * np.pi * s * s))[..., None] * np.array([1.0, 0.95, 0.85])
+    return np.where((up > 0)[..., None], rad, 0.0)
+
+
+def write_environment_truth(out, width, height, spp):
+    """truth/environment.{json,exr}: the environment field as a fisheye probe (linear EXR and its lens file,
+    what vidcomp reads) and as Mitsuba's lat-long envmap (what renders the truth)."""
+    from vidcomp.probe.lens import save_lens
+    mi = _mi()
+    lens = probe_lens()
+    n = int(lens.size[0])
+    u, v = np.meshgrid(np.arange(n, dtype=float), np.arange(n, dtype=float))
+    dirs = lens.to_scene(lens.unproject(np.stack([u, v], -1)))
+    probe = np.where(np.isfinite(dirs[..., :1]), environment_field(np.nan_to_num(dirs)), 0.0)
+    write_image(out / "truth" / "environment_probe.exr", probe.astype(np.float32), pixel_format="half")
+    save_lens(out / "truth" / "environment_lens.yaml", lens)
+    # Mitsuba's envmap: texel (u, v) is the direction (sin t sin p, cos t, -sin t cos p), t = pi v, p = 2 pi u
+    # (checked against camera rays); its radiance in W/(m^2 sr): one dataset unit is UNIT_INTENSITY / R^2
+    hh, ww = 512, 1024
+    tv, tu = np.meshgrid((np.arange(hh) + 0.5) / hh, (np.arange(ww) + 0.5) / ww, indexing="ij")
+    t, ph = np.pi * tv, 2 * np.pi * tu
+    d = np.stack([np.sin(t) * np.sin(ph), np.cos(t), -np.sin(t) * np.cos(ph)], -1)
+    env = (environment_field(d) * UNIT_INTENSITY / RADIUS ** 2).astype(np.float32)
+    scene = dict(base_scene(width, height, spp))
+    scene["environment"] = {"type": "envmap", "bitmap": mi.Bitmap(env)}
+    lights = [{"type": "environment", "image": "environment_probe.exr", "calib": "environment_lens.yaml",
+               "intensity": 1.0}]
+    (out / "truth" / "environment.json").write_text(json.dumps({"lights": lights}, indent=1))
+    write_image(out / "truth" / "environment.exr", np.array(mi.render(mi.load_dict(scene), seed=12345), np.float32))
+    print("truth environment")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("-o", "--output", default=str(HERE / "statue"))
@@ -293,8 +344,13 @@ def main(argv=None):
     ap.add_argument("--spp", type=int, default=48, help="samples per pixel, dataset images")
     ap.add_argument("--truth-spp", type=int, default=128, help="samples per pixel, ground truth")
     ap.add_argument("--video-frames", type=int, default=24, help="frames of the compositing video (0: none)")
+    ap.add_argument("--environment-only", action="store_true",
+                    help="only (re)write the environment truth of the existing sample at --output")
     args = ap.parse_args(argv)
     out = Path(args.output)
+    if args.environment_only:
+        write_environment_truth(out, args.width, args.height, args.truth_spp)
+        return
     if out.exists():
         shutil.rmtree(out)
     w, h = args.width, args.height
@@ -316,6 +372,7 @@ def main(argv=None):
         (out / "truth" / f"{name}.json").write_text(json.dumps({"lights": lights}, indent=1))
         write_image(out / "truth" / f"{name}.exr", render(truth_scene, lights, seed=12345))
         print("truth", name)
+    write_environment_truth(out, w, h, args.truth_spp)
     if args.video_frames:
         write_video(out / "video", w, h, args.video_frames, args.truth_spp)
         write_probe(out / "video", video_lights(args.video_frames))

@@ -5,7 +5,8 @@ import json
 import numpy as np
 import pytest
 from conftest import SAMPLE, gray_levels
-from tolerances import CAMERA_PX, SAMPLE_AREA, SAMPLE_BETWEEN, SAMPLE_DIRECTIONAL, SAMPLE_NEAR, SAMPLE_NEAR_GAIN
+from tolerances import (CAMERA_PX, SAMPLE_AREA, SAMPLE_BETWEEN, SAMPLE_DIRECTIONAL, SAMPLE_ENVIRONMENT,
+                        SAMPLE_ENVIRONMENT_MEAN, SAMPLE_NEAR, SAMPLE_NEAR_GAIN)
 
 import vidcomp as vc
 
@@ -41,6 +42,14 @@ def test_directional_and_area(statue):
     assert gray_levels(vc.relight(statue, lights, method="depth"), truth, statue.mask) < SAMPLE_DIRECTIONAL
     lights, truth = _case("area")
     assert gray_levels(vc.relight(statue, lights, method="depth"), truth, statue.mask) < SAMPLE_AREA
+
+
+def test_environment(statue):
+    lights, truth = _case("environment")
+    img = vc.relight(statue, lights)
+    assert gray_levels(img, truth, statue.mask) < SAMPLE_ENVIRONMENT
+    got, want = img[statue.mask].mean(axis=0), truth[statue.mask].mean(axis=0)
+    assert np.all(np.abs(got / want - 1) < SAMPLE_ENVIRONMENT_MEAN), (got, want)
 
 
 def test_auto_reports_its_choice(statue):

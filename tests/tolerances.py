@@ -34,6 +34,14 @@ CONVERGENCE_FACTOR = 1.6
 # 8.8; area 9.4).  Bounds sit ~30% above the worst measurement so that a
 # regenerated sample (new noise) passes and a broken method does not.
 SAMPLE_BETWEEN = {"nearest": 15.0, "barycentric": 7.0, "depth": 7.0}
+# The environment truth (a fisheye probe of a sky and two lobes; Mitsuba's
+# envmap of the same field): 11.6 levels, its mean colour in the mask within
+# 5.5% per channel (11% of the map's energy lies outside the sampled region
+# and is projected onto its edge; the dataset's lights are at 0.6 m, the map
+# at infinity).  A wrong probe orientation or solid angle moves the mean by
+# far more than 10%.
+SAMPLE_ENVIRONMENT = 15.0
+SAMPLE_ENVIRONMENT_MEAN = 0.10
 SAMPLE_NEAR = 35.0
 SAMPLE_NEAR_GAIN = 2.0   # depth at least this much better than barycentric (measured 2.3-3.2)
 SAMPLE_DIRECTIONAL = 11.5

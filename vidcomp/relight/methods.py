@@ -166,15 +166,19 @@ def _run(dataset, la, method, *, step=1):
         out, flags = depth_relight(dataset.images, dataset.points, dataset.triangulation, la, step=step,
                                    dmin=MIN_DISTANCE_FRACTION * dataset.triangulation.radius)
         return out, flags
-    idx, coef = _fixed(dataset, la, method)
+    return _superposition(dataset, *_fixed(dataset, la, method), step=step), None
+
+
+def _superposition(dataset, idx, coef, *, step=1):
+    """``sum_j coef[j] * image[idx[j]]`` from the dataset's images, or from its PCA when it has one."""
     stack = dataset.images
     compressed = getattr(dataset, "compressed", None)
     if compressed is not None:  # superpose k + 1 principal images instead of the dataset's own
         stack, coef = compressed.superposition(idx, coef)
         idx = np.arange(len(stack))
     if step > 1:  # auto's sub-sampled evaluation: read only the pixels it compares
-        return superpose_sub(stack, idx, coef, step), None
-    return superpose(stack, idx, coef), None
+        return superpose_sub(stack, idx, coef, step)
+    return superpose(stack, idx, coef)
 
 
 def _levels(a, mask):
@@ -238,7 +242,7 @@ def relight(dataset, lights, *, method: str = "auto", tolerance: float = AUTO_TO
         env_img = np.zeros((h, w, cout), np.float32)
         for env in envs:
             idx, coef, outside = environment_coefficients(dataset, env, cout)
-            env_img += superpose(dataset.images, idx, coef)
+            env_img += _superposition(dataset, idx, coef)
             if outside > 0.01:
                 env_notes.append(f"{100 * outside:.0f}% of the environment's energy ({env.image}) comes from "
                                  f"outside the sampled region: projected onto its edge")
