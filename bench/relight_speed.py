@@ -1,9 +1,14 @@
 """Time per relit image, each method, 720x480 and 1920x1080, 1 and 3 point lights.
 
-Every figure is also printed as a ratio to a roofline measured in the same run:
-a numpy copy of the bytes the method must touch (the images it reads plus the
-float32 output it writes).  The depth method is also compared with a
-straightforward numpy implementation (vectorised, fancy indexing).
+Every figure is also printed as ratios to baselines measured in the same run:
+"x copy", the time numpy takes to copy the bytes the method must touch (the
+images it reads plus the float32 output it writes), and "x roofline", those
+bytes over the copy's bandwidth counted as STREAM counts it (bytes read plus
+bytes written), which is half the copy's time: a method that touches each
+byte once, at the copy's bandwidth, is at 1.0x roofline.  (Sessions 1 and 2
+printed the first ratio under the name of the second.)  The depth method is
+also compared with a straightforward numpy implementation (vectorised, fancy
+indexing).
 
     python bench/relight_speed.py [--sizes 720x480,1920x1080] [--step 10]
 """
@@ -62,8 +67,9 @@ def main():
     ap.add_argument("--step", type=float, default=10.0)
     args = ap.parse_args()
     print(f"# relight speed ({machine()})")
-    print("| size | lights | method | ms/image (median +- half range) | images/s | roofline ms | x roofline |")
-    print("|---|---|---|---|---|---|---|")
+    print("| size | lights | method | ms/image (median +- half range) | images/s | copy ms | x copy | roofline ms "
+          "| x roofline |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for size in args.sizes.split(","):
         w, h = map(int, size.split("x"))
         ds = build(w, h, args.step)
@@ -82,10 +88,11 @@ def main():
                 def copy():
                     np.copyto(dst, src)
                     np.copyto(out_dst, out_src)
-                t_roof, _ = timeit(copy)
+                t_copy, _ = timeit(copy)
+                t_roof = t_copy / 2  # a copy reads and writes every byte
                 t, spread = timeit(lambda: relight(ds, ls, method=method))
                 print(f"| {w}x{h} | {nl} | {method} | {1e3 * t:.2f} +- {1e3 * spread:.2f} | {1 / t:.1f} | "
-                      f"{1e3 * t_roof:.2f} | {t / t_roof:.2f} |", flush=True)
+                      f"{1e3 * t_copy:.2f} | {t / t_copy:.2f} | {1e3 * t_roof:.2f} | {t / t_roof:.2f} |", flush=True)
         t_np, _ = timeit(lambda: numpy_depth(ds, near1[0]), repeat=3)
         t_d, _ = timeit(lambda: relight(ds, near1, method="depth"))
         a = numpy_depth(ds, near1[0])

@@ -4,18 +4,25 @@ Stacks are (N, H, W, C) arrays of float32, or of float16 bits as uint16
 (packed stores; numba has no float16, so a 65536-entry table decodes them),
 or 8-bit stores (:class:`vidcomp.dataset.store.Stack8`: uint8 codes, decoded
 by a 256-entry table per image that holds the image's scale).
-Outputs are float32, linear.  Geometry is float64: lights at 1e6 m and at
-1e-3 m from a surface point must both stay finite and accurate.
+Outputs are float32, linear.  Geometry is float64 (lights at 1e6 m and at
+1e-3 m from a surface point must both stay finite and accurate), except the
+depth kernel's test of a row's held triangle, in float32 to fill twice the
+vector lanes: it is affine in the surface point and scales with the light's
+distance, so float32 keeps ~1e-7 relative precision at any distance a
+float32 output can show, and a pixel it does not hold (within rounding of
+an edge, clamped, outside) goes to the float64 walk.
 """
 
 from __future__ import annotations
 
 import math
 
+import llvmlite.binding as llvm
 import numba as nb
 import numpy as np
+from llvmlite import ir
 from numba import types
-from numba.extending import overload
+from numba.extending import intrinsic, overload
 
 from .triangulation import OUTSIDE, _weakest, locate_ray
 
@@ -28,6 +35,22 @@ MISSED = 8    # the ray from the surface point does not meet the light surface (
 F16_TABLE = np.arange(65536, dtype=np.uint32).astype(np.uint16).view(np.float16).astype(np.float32)
 F16_TABLE = np.where(np.isfinite(F16_TABLE), F16_TABLE, 0.0).astype(np.float32)
 _IDENTITY = np.zeros(1, np.float32)
+
+
+# x86 with F16C (and every AArch64) converts float16 to float32 in hardware, vectorised; elsewhere the
+# conversion would be a libgcc call the JIT may not link, so the 65536-entry table decodes instead.
+HARDWARE_F16 = any(f in llvm.get_host_cpu_features().flatten().split(",") for f in ("+f16c", "+fp-armv8"))
+
+
+@intrinsic
+def _half_to_float(typingctx, bits):
+    """float16 bits (uint16) -> float32 by LLVM's ``fpext half``: vcvtph2ps on x86."""
+    if bits != types.uint16:
+        return None
+
+    def codegen(context, builder, sig, args):
+        return builder.fpext(builder.bitcast(args[0], ir.HalfType()), ir.FloatType())
+    return types.float32(types.uint16), codegen
 
 
 def _raw(stack):
@@ -47,6 +70,8 @@ def _decode_impl(v, table, i):
     # floats pass through
     if isinstance(v, types.Integer) and v.bitwidth == 8:
         return lambda v, table, i: table[i, v]
+    if isinstance(v, types.Integer) and HARDWARE_F16:
+        return lambda v, table, i: _half_to_float(v)
     if isinstance(v, types.Integer):
         return lambda v, table, i: table[v]
     return lambda v, table, i: np.float32(v)
@@ -72,6 +97,13 @@ def _f16_row(bits, buf):
 
 
 @nb.njit(inline="always")
+def _f16_row_hw(bits, buf):
+    for i in range(bits.shape[0]):
+        buf[i] = _half_to_float(bits[i])
+    return buf
+
+
+@nb.njit(inline="always")
 def _u8_row(codes, lut, buf):
     for i in range(codes.shape[0]):
         buf[i] = lut[codes[i]]
@@ -87,6 +119,8 @@ def _row_values_impl(row, buf, table, i):
     # chosen at compile time: 8-bit codes and float16 bits are decoded into buf, floats are used as they are
     if isinstance(row.dtype, types.Integer) and row.dtype.bitwidth == 8:
         return lambda row, buf, table, i: _u8_row(row, table[i], buf)
+    if isinstance(row.dtype, types.Integer) and HARDWARE_F16:
+        return lambda row, buf, table, i: _f16_row_hw(row, buf)
     if isinstance(row.dtype, types.Integer):
         return lambda row, buf, table, i: _f16_row(row, buf)
     return lambda row, buf, table, i: row
@@ -371,9 +405,43 @@ def _gather_add(stack, table, out, inten, li, yo, xo, y, x, i0, i1, i2, w0, w1, 
             out[yo, xo, c] += v
 
 
+@nb.njit(inline="always")
+def _run_gather3(sflat, table, oflat, inten, li, i0, i1, i2, b0, b1, b2, ob, cw, n):
+    """:func:`_gather_add` for a run of ``n`` RGB pixels that share their corners, on flat views.
+
+    The run is contiguous in the three images and in the output, so this loop
+    vectorises (float16 decoded in hardware where there is F16C).
+    """
+    g0, g1, g2 = inten[li, 0], inten[li, 1], inten[li, 2]
+    for j in range(n):
+        ju = np.uint64(j)
+        o = ob + np.uint64(3) * ju
+        a0 = b0 + np.uint64(3) * ju
+        a1 = b1 + np.uint64(3) * ju
+        a2 = b2 + np.uint64(3) * ju
+        w0, w1, w2 = cw[0, ju], cw[1, ju], cw[2, ju]
+        v0 = np.float32(w0 * _decode(sflat[a0], table, i0) + w1 * _decode(sflat[a1], table, i1)
+                        + w2 * _decode(sflat[a2], table, i2)) * g0
+        v1 = np.float32(w0 * _decode(sflat[a0 + np.uint64(1)], table, i0)
+                        + w1 * _decode(sflat[a1 + np.uint64(1)], table, i1)
+                        + w2 * _decode(sflat[a2 + np.uint64(1)], table, i2)) * g1
+        v2 = np.float32(w0 * _decode(sflat[a0 + np.uint64(2)], table, i0)
+                        + w1 * _decode(sflat[a1 + np.uint64(2)], table, i1)
+                        + w2 * _decode(sflat[a2 + np.uint64(2)], table, i2)) * g2
+        if li == 0:
+            oflat[o] = v0
+            oflat[o + np.uint64(1)] = v1
+            oflat[o + np.uint64(2)] = v2
+        else:
+            oflat[o] += v0
+            oflat[o + np.uint64(1)] += v1
+            oflat[o + np.uint64(2)] += v2
+
+
 @nb.njit(parallel=True, cache=True, error_model="numpy", fastmath=FASTMATH)
 def _depth_kernel(pts, step, y0, y1, center, radius, dmin, kinds, lvec, lnrm, lrd, inten, fb_idx, fb_w,
-                  planes, minv, nbr, tris, dirs, rel, normal, offset, seed, cube_n, stack, table, out, flags):
+                  planes, minv, nbr, tris, dirs, rel, normal, offset, seed, cube_n, stack, table, out, flags,
+                  sflat, oflat, planes32, rel32):
     """Rows ``y0:y1`` of the output, one light at a time along each row.
 
     Along a row the ray from each pixel mostly meets the previous pixel's
@@ -383,10 +451,14 @@ def _depth_kernel(pts, step, y0, y1, center, radius, dmin, kinds, lvec, lnrm, lr
     run of pixels it holds is gathered.  The first pixel it does not hold
     goes to :func:`_pixel_light`, which walks on from the held triangle or,
     when that cannot settle it, takes the general path; both give the same
-    triangle and weights as the vectorised test.
+    triangle and weights as the vectorised test (which runs in float32:
+    within ~1e-6 relative, and across an edge the two triangles' weights
+    agree, so a pixel on an edge held by either gives the same picture).
+    RGB runs are gathered contiguously (:func:`_run_gather3`).
     """
     ho, wo, cout = out.shape
-    cin = stack.shape[3]
+    hs, ws, cin = stack.shape[1], stack.shape[2], stack.shape[3]
+    fused = step == 1 and cin == 3 and cout == 3  # held runs are contiguous: _run_gather3
     nl = kinds.shape[0]
     d2min = dmin * dmin
     c0, c1, c2 = center[0], center[1], center[2]
@@ -395,13 +467,17 @@ def _depth_kernel(pts, step, y0, y1, center, radius, dmin, kinds, lvec, lnrm, lr
         flags[yo, :] = 0
         tprev = np.full(nl, -1, np.int64)
         held = np.empty(CHUNK, np.uint8)
-        cw = np.empty((3, CHUNK))
+        cw = np.empty((3, CHUNK), np.float32)
+        zero, one = np.float32(0.0), np.float32(1.0)
+        c0f, c1f, c2f = np.float32(c0), np.float32(c1), np.float32(c2)
+        d2minf = np.float32(d2min)
         for li in range(nl):
             pf = 1.0 if kinds[li] == 0 else 0.0  # point light: d = L - m; directional: d = u, |d| = 1
             lambertian = lnrm[li, 0] != 0.0 or lnrm[li, 1] != 0.0 or lnrm[li, 2] != 0.0
             e0, e1, e2 = lnrm[li, 0], lnrm[li, 1], lnrm[li, 2]
             l0, l1, l2 = lvec[li, 0], lvec[li, 1], lvec[li, 2]
             rd2 = lrd[li] * lrd[li]
+            l0f, l1f, l2f, pff, rd2f = np.float32(l0), np.float32(l1), np.float32(l2), np.float32(pf), np.float32(rd2)
             t = -1  # the held triangle
             i0 = i1 = i2 = 0
             xo = 0
@@ -409,37 +485,38 @@ def _depth_kernel(pts, step, y0, y1, center, radius, dmin, kinds, lvec, lnrm, lr
             while xo < wo:
                 if t >= 0:
                     n = min(chunk, wo - xo)
-                    k30, k31, k32, k33 = planes[li, t, 3, 0], planes[li, t, 3, 1], planes[li, t, 3, 2], planes[li, t, 3, 3]
-                    a00, a01, a02, a03 = planes[li, t, 0, 0], planes[li, t, 0, 1], planes[li, t, 0, 2], planes[li, t, 0, 3]
-                    a10, a11, a12, a13 = planes[li, t, 1, 0], planes[li, t, 1, 1], planes[li, t, 1, 2], planes[li, t, 1, 3]
-                    a20, a21, a22, a23 = planes[li, t, 2, 0], planes[li, t, 2, 1], planes[li, t, 2, 2], planes[li, t, 2, 3]
-                    r00, r01, r02 = rel[i0, 0], rel[i0, 1], rel[i0, 2]
-                    r10, r11, r12 = rel[i1, 0], rel[i1, 1], rel[i1, 2]
-                    r20, r21, r22 = rel[i2, 0], rel[i2, 1], rel[i2, 2]
+                    p = planes32
+                    k30, k31, k32, k33 = p[li, t, 3, 0], p[li, t, 3, 1], p[li, t, 3, 2], p[li, t, 3, 3]
+                    a00, a01, a02, a03 = p[li, t, 0, 0], p[li, t, 0, 1], p[li, t, 0, 2], p[li, t, 0, 3]
+                    a10, a11, a12, a13 = p[li, t, 1, 0], p[li, t, 1, 1], p[li, t, 1, 2], p[li, t, 1, 3]
+                    a20, a21, a22, a23 = p[li, t, 2, 0], p[li, t, 2, 1], p[li, t, 2, 2], p[li, t, 2, 3]
+                    r00, r01, r02 = rel32[i0, 0], rel32[i0, 1], rel32[i0, 2]
+                    r10, r11, r12 = rel32[i1, 0], rel32[i1, 1], rel32[i1, 2]
+                    r20, r21, r22 = rel32[i2, 0], rel32[i2, 1], rel32[i2, 2]
                     for k in range(n):
                         x = np.uint64((xo + k) * step)  # unsigned indices: no wraparound test, so it vectorises
                         ku = np.uint64(k)
-                        m0 = pts[y, x, 0] - c0
-                        m1 = pts[y, x, 1] - c1
-                        m2 = pts[y, x, 2] - c2
-                        d0, d1, d2 = l0 - pf * m0, l1 - pf * m1, l2 - pf * m2
-                        dd = pf * (d0 * d0 + d1 * d1 + d2 * d2) + (1.0 - pf)
+                        m0 = pts[y, x, 0] - c0f
+                        m1 = pts[y, x, 1] - c1f
+                        m2 = pts[y, x, 2] - c2f
+                        d0, d1, d2 = l0f - pff * m0, l1f - pff * m1, l2f - pff * m2
+                        dd = pff * (d0 * d0 + d1 * d1 + d2 * d2) + (one - pff)
                         kk = k30 * m0 + k31 * m1 + k32 * m2 + k33
                         w0 = a00 * m0 + a01 * m1 + a02 * m2 + a03
                         w1 = a10 * m0 + a11 * m1 + a12 * m2 + a13
                         w2 = a20 * m0 + a21 * m1 + a22 * m2 + a23
                         sw = w0 + w1 + w2
-                        tol = -1e-12 * (abs(w0) + abs(w1) + abs(w2))
+                        tol = np.float32(-1e-12) * (abs(w0) + abs(w1) + abs(w2))
                         # NaN depth fails every comparison, so it is never held
-                        held[ku] = ((pts[y, x, 2] > 0.0) & (dd >= d2min) & (kk > 0.0) & (sw > 0.0)
-                                   & (sw * sw > 1e-18 * dd) & (w0 >= tol) & (w1 >= tol) & (w2 >= tol))
-                        w0 = w0 if w0 > 0.0 else 0.0  # (a select; max() does not vectorise)
-                        w1 = w1 if w1 > 0.0 else 0.0
-                        w2 = w2 if w2 > 0.0 else 0.0
-                        sc = 1.0 / ((w0 + w1 + w2) * (pf * dd + (1.0 - pf) * rd2))
+                        held[ku] = ((pts[y, x, 2] > zero) & (dd >= d2minf) & (kk > zero) & (sw > zero)
+                                   & (sw * sw > np.float32(1e-18) * dd) & (w0 >= tol) & (w1 >= tol) & (w2 >= tol))
+                        w0 = w0 if w0 > zero else zero  # (a select; max() does not vectorise)
+                        w1 = w1 if w1 > zero else zero
+                        w2 = w2 if w2 > zero else zero
+                        sc = one / ((w0 + w1 + w2) * (pff * dd + (one - pff) * rd2f))
                         if lambertian:
-                            cosine = -(e0 * d0 + e1 * d1 + e2 * d2)
-                            sc *= 4.0 * (cosine if cosine > 0.0 else 0.0) / math.sqrt(dd)
+                            cosine = -(np.float32(e0) * d0 + np.float32(e1) * d1 + np.float32(e2) * d2)
+                            sc *= np.float32(4.0) * (cosine if cosine > zero else zero) / math.sqrt(dd)
                         q0, q1, q2 = r00 - m0, r01 - m1, r02 - m2
                         cw[0, ku] = w0 * sc * (q0 * q0 + q1 * q1 + q2 * q2)
                         q0, q1, q2 = r10 - m0, r11 - m1, r12 - m2
@@ -448,9 +525,15 @@ def _depth_kernel(pts, step, y0, y1, center, radius, dmin, kinds, lvec, lnrm, lr
                         cw[2, ku] = w2 * sc * (q0 * q0 + q1 * q1 + q2 * q2)
                     k = 0
                     while k < n and held[k]:
-                        _gather_add(stack, table, out, inten, li, yo, xo + k, y, (xo + k) * step, i0, i1, i2,
-                                    cw[0, k], cw[1, k], cw[2, k], cin, cout)
                         k += 1
+                    if fused:
+                        _run_gather3(sflat, table, oflat, inten, li, i0, i1, i2,
+                                     np.uint64(((i0 * hs + y) * ws + xo) * 3), np.uint64(((i1 * hs + y) * ws + xo) * 3),
+                                     np.uint64(((i2 * hs + y) * ws + xo) * 3), np.uint64((yo * wo + xo) * 3), cw, k)
+                    else:
+                        for j in range(k):
+                            _gather_add(stack, table, out, inten, li, yo, xo + j, y, (xo + j) * step, i0, i1, i2,
+                                        cw[0, j], cw[1, j], cw[2, j], cin, cout)
                     xo += k
                     if k == n:
                         chunk = min(2 * chunk, CHUNK)
@@ -501,11 +584,14 @@ def depth_relight(stack, pts, tri, lights, *, step=1, dmin):
         out[...] = 0.0
         return out, flags
     planes = ray_planes(tri, lights)
+    arr, table = _raw(stack)
+    sflat, oflat = arr.reshape(-1), out.reshape(-1)  # flat views for the held runs (made once, outside the kernel)
     for y0, y1, release in _bands(stack, ho, step):
         _depth_kernel(pts, step, y0, y1, tri.center, tri.radius, float(dmin), lights["kinds"],
                       lights["vec"], lights["nrm"], lights["rd"], lights["inten"], lights["fb_idx"],
                       lights["fb_w"], planes, tri.minv, tri.nbr, tri.tris, tri.dirs, tri.rel, tri.normal, tri.offset,
-                      tri.seed, tri.cube_n, *_raw(stack), out, flags)
+                      tri.seed, tri.cube_n, arr, table, out, flags, sflat, oflat, planes.astype(np.float32),
+                      tri.rel.astype(np.float32))
         release()
     return out, flags
 
