@@ -255,3 +255,16 @@ def test_superposition_subsampled_is_the_full_picture_subsampled(phong10, phong_
         full, _ = _run(ds, la, method)
         sub, _ = _run(ds, la, method, step=4)
         assert np.allclose(sub, full[::4, ::4], rtol=EXACT_REL, atol=EXACT_REL * full.max())
+
+
+def test_every_float16_value_decodes_exactly():
+    """The kernels decode float16 in hardware where the CPU has F16C, else by table: every finite value exact,
+    in the superposition's row decode and in the depth kernel's per-pixel decode (the sub-sampled superposition
+    uses the latter)."""
+    from vidcomp.relight.kernels import F16_TABLE, superpose, superpose_sub
+    bits = np.arange(65536, dtype=np.uint32).astype(np.uint16)
+    bits = np.where(np.isfinite(bits.view(np.float16)), bits, 0).astype(np.uint16).reshape(1, 256, 256, 1)
+    want = F16_TABLE[bits[0]]
+    one = np.ones((1, 1), np.float32)
+    assert np.array_equal(superpose(bits, [0], one), want)
+    assert np.array_equal(superpose_sub(bits, [0], one, 1), want)
