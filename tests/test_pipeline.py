@@ -194,11 +194,10 @@ def test_ctrl_c_leaves_a_playable_file(tmp_path):
                              "--video", str(video), "--lights", str(tmp_path / "l.jsonl"), "--method", "barycentric",
                              "--no-progress", "-o", str(out)], stderr=subprocess.PIPE, text=True)
     part = tmp_path / ".out.part.mp4"
-    deadline = time.time() + 60
-    while not part.exists() and time.time() < deadline:
-        time.sleep(0.05)
-    time.sleep(1.0)
-    proc.send_signal(signal.SIGINT)
+    deadline = time.time() + 60  # the first frames are written once the kernels are compiled (or cached)
+    while not (part.exists() and part.stat().st_size > 0) and time.time() < deadline:
+        time.sleep(0.01)
+    proc.send_signal(signal.SIGINT)  # at once: a warm run composites the 3,000 frames in about 5 s
     err = proc.communicate(timeout=60)[1]
     assert proc.returncode == 130, err
     got = list(open_source(str(out)))
