@@ -192,7 +192,9 @@ def test_ctrl_c_leaves_a_playable_file(tmp_path):
     out = tmp_path / "out.mp4"
     proc = subprocess.Popen([sys.executable, "-m", "vidcomp", "composite", "--dataset", str(SAMPLE / "dataset"),
                              "--video", str(video), "--lights", str(tmp_path / "l.jsonl"), "--method", "barycentric",
-                             "--no-progress", "-o", str(out)], stderr=subprocess.PIPE, text=True)
+                             "--no-progress", "-o", str(out)], stderr=subprocess.PIPE, text=True,
+                            # a suite started in the background (sh: cmd &) inherits SIGINT ignored
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     part = tmp_path / ".out.part.mp4"
     deadline = time.time() + 60  # the first frames are written once the kernels are compiled (or cached)
     while not (part.exists() and part.stat().st_size > 0) and time.time() < deadline:
