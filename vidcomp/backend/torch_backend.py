@@ -100,7 +100,6 @@ class TorchRelighter:
             out += acc * inten[li] if acc.shape[2] == cout else acc[..., :1] * inten[li]
         return out
 
-
     # elements of the (pixels, candidates, 4, 4) block of ray tests evaluated at once
     BLOCK_ELEMENTS = 2 ** 24
 

@@ -584,14 +584,14 @@ def depth_relight(stack, pts, tri, lights, *, step=1, dmin):
         out[...] = 0.0
         return out, flags
     planes = ray_planes(tri, lights)
+    planes32, rel32 = planes.astype(np.float32), tri.rel.astype(np.float32)  # for the held-triangle test, once
     arr, table = _raw(stack)
     sflat, oflat = arr.reshape(-1), out.reshape(-1)  # flat views for the held runs (made once, outside the kernel)
     for y0, y1, release in _bands(stack, ho, step):
         _depth_kernel(pts, step, y0, y1, tri.center, tri.radius, float(dmin), lights["kinds"],
                       lights["vec"], lights["nrm"], lights["rd"], lights["inten"], lights["fb_idx"],
                       lights["fb_w"], planes, tri.minv, tri.nbr, tri.tris, tri.dirs, tri.rel, tri.normal, tri.offset,
-                      tri.seed, tri.cube_n, arr, table, out, flags, sflat, oflat, planes.astype(np.float32),
-                      tri.rel.astype(np.float32))
+                      tri.seed, tri.cube_n, arr, table, out, flags, sflat, oflat, planes32, rel32)
         release()
     return out, flags
 
