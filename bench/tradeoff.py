@@ -63,7 +63,7 @@ def main():
         step = round(np.degrees(ds.triangulation.spacing))
         f16 = np.ascontiguousarray(ds.images) if ds.images.dtype == np.uint16 else \
             np.asarray(ds.images, np.float32).astype(np.float16).view(np.uint16)
-        reps = [("float16", None, f16), ("8-bit", None, Stack8.encode(f16.view(np.float16).astype(np.float32)))]
+        reps = [("float16", None, f16), ("8-bit", None, Stack8.encode(f16))]
         reps += [(f"PCA k={k}", k, f16) for k in (16, 32) if k < len(ds.positions)]
         for rep, k, stack in reps:
             ds.images = stack

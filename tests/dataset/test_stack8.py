@@ -49,6 +49,9 @@ def test_indexing_decodes():
         assert np.array_equal(s[i], s.scale[i] * SRGB8[s.codes[i]])
         assert np.array_equal(full[i], s[i])
     assert np.array_equal(s[1:4, 2], full[1:4, 2])
+    # a packed float16 stack (its bits as uint16) is encoded by its values, not its bits
+    assert np.array_equal(Stack8.encode(full.astype(np.float16).view(np.uint16)).codes,
+                          Stack8.encode(full.astype(np.float16).astype(np.float32)).codes)
 
 
 def test_kernels_read_the_decoded_values(phong10):

@@ -68,8 +68,10 @@ class Stack8:
 
     @classmethod
     def encode(cls, images):
-        """A Stack8 of a stack in memory (any stack type), image by image (see :func:`encode8`)."""
-        enc = [encode8(images[i]) for i in range(len(images))]
+        """A Stack8 of a stack in memory (any stack type: float16 bits are decoded), image by image
+        (see :func:`encode8`)."""
+        from .format import decode_stack
+        enc = [encode8(decode_stack(images[i])) for i in range(len(images))]
         return cls(np.stack([c for c, _ in enc]), np.array([s for _, s in enc], np.float32))
 
     def __len__(self):
