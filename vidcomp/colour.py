@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = ["TRANSFER_FUNCTIONS", "eotf_sRGB", "eotf_inverse_sRGB", "to_linear", "from_linear",
-           "validate_transfer"]
+           "validate_transfer", "SRGB8"]
 
 TRANSFER_FUNCTIONS = ("linear", "srgb")
 
@@ -45,6 +45,10 @@ def eotf_inverse_sRGB(L):
     """Linear -> sRGB encoded.  ``L`` : array, float; returns float32."""
     L = np.maximum(np.asarray(L, dtype=np.float32), 0.0)
     return np.where(L <= 0.0031308, L * 12.92, 1.055 * L ** (1 / 2.4) - 0.055).astype(np.float32)
+
+
+# an 8-bit sRGB code's linear value (decode table; float32)
+SRGB8 = eotf_sRGB(np.arange(256) / 255.0)
 
 
 def to_linear(v, transfer: str):

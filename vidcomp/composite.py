@@ -15,7 +15,7 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from .colour import eotf_inverse_sRGB, eotf_sRGB
+from .colour import SRGB8, eotf_inverse_sRGB, eotf_sRGB
 
 __all__ = ["feather", "composite_frame", "composite_fused", "encode_u8", "decode_u8"]
 
@@ -79,7 +79,7 @@ def _tables(transfer):
     codes = np.arange(256, dtype=np.float64) / 255.0
     mids = (np.arange(255, dtype=np.float64) + 0.5) / 255.0
     if transfer == "srgb":
-        return eotf_sRGB(codes).astype(np.float32), eotf_sRGB(mids).astype(np.float32)
+        return SRGB8, eotf_sRGB(mids).astype(np.float32)
     return codes.astype(np.float32), mids.astype(np.float32)
 
 

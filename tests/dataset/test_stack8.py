@@ -8,8 +8,9 @@ import pytest
 
 import vidcomp as vc
 from vidcomp import InputError, PointLight, load_dataset, pack_dataset
+from vidcomp.colour import SRGB8
 from vidcomp.dataset.compress import pca_fit
-from vidcomp.dataset.store import SRGB8, Stack8, encode8
+from vidcomp.dataset.store import Stack8, encode8
 from vidcomp.relight.kernels import depth_relight, superpose, superpose_sub
 
 

@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..colour import eotf_sRGB, to_linear
+from ..colour import SRGB8, to_linear
 from ..errors import InputError
 
 __all__ = ["pack_dataset", "open_pack", "pack_compressed", "open_compressed", "Stack8", "encode8", "PACK_DIR",
@@ -42,7 +42,6 @@ F16_MAX = 65504.0
 _MANIFEST_FORMAT = "vidcomp.pack/1"
 
 
-SRGB8 = eotf_sRGB(np.arange(256) / 255.0)  # an 8-bit sRGB code's linear value
 _SRGB8_EDGES = (SRGB8[:-1] + SRGB8[1:]) / 2  # linear value where the nearest code changes
 
 
