@@ -84,6 +84,19 @@ class Dataset:
             return None
         return backproject(self.depth, self.K)
 
+    @property
+    def points_planar(self):
+        """:attr:`points` as three planes, (3, H, W) float32 (the depth kernel's vectorised loop reads these).
+
+        Made once for each points array (a caller may set another).
+        """
+        pts = self.points
+        made = self.__dict__.get("_points_planar")
+        if made is None or made[0] is not pts:
+            made = (pts, None if pts is None else np.ascontiguousarray(pts.transpose(2, 0, 1)))
+            self.__dict__["_points_planar"] = made
+        return made[1]
+
     def image(self, i) -> np.ndarray:
         """Dataset image ``i`` as (H, W, C) float32, linear."""
         return decode_stack(self.images[i])

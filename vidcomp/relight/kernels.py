@@ -389,7 +389,7 @@ def _pixel_light(valid, m0, m1, m2, li, kinds, lvec, lnrm, lrd, fb_idx, fb_w, ra
 # pixels tested at once against the held triangle (one vectorised loop): the chunk
 # doubles while the triangle holds all of it and falls back after a break, so short
 # runs (small images, many lights' edges) waste little
-CHUNK_MIN, CHUNK = 8, 64
+CHUNK_MIN, CHUNK = 16, 64
 
 
 @nb.njit(inline="always")
@@ -406,40 +406,26 @@ def _gather_add(stack, table, out, inten, li, yo, xo, y, x, i0, i1, i2, w0, w1, 
 
 
 @nb.njit(inline="always")
-def _run_gather3(sflat, table, oflat, inten, li, i0, i1, i2, b0, b1, b2, ob, cw, n):
-    """:func:`_gather_add` for a run of ``n`` RGB pixels that share their corners, on flat views.
+def _run_flat(sflat, table, oflat, li, i0, i1, i2, b0, b1, b2, ob, cw3, n):
+    """Light ``li``'s share over a run of ``n`` values (pixels x channels) that share their corners.
 
-    The run is contiguous in the three images and in the output, so this loop
-    vectorises (float16 decoded in hardware where there is F16C).
+    The run is contiguous in the three images and in the output, and ``cw3``
+    holds each corner's weight per value (the pixel's weight times the
+    channel's intensity), so this is a plain vectorised loop: float16 decoded
+    in hardware where there is F16C.
     """
-    g0, g1, g2 = inten[li, 0], inten[li, 1], inten[li, 2]
     for j in range(n):
         ju = np.uint64(j)
-        o = ob + np.uint64(3) * ju
-        a0 = b0 + np.uint64(3) * ju
-        a1 = b1 + np.uint64(3) * ju
-        a2 = b2 + np.uint64(3) * ju
-        w0, w1, w2 = cw[0, ju], cw[1, ju], cw[2, ju]
-        v0 = np.float32(w0 * _decode(sflat[a0], table, i0) + w1 * _decode(sflat[a1], table, i1)
-                        + w2 * _decode(sflat[a2], table, i2)) * g0
-        v1 = np.float32(w0 * _decode(sflat[a0 + np.uint64(1)], table, i0)
-                        + w1 * _decode(sflat[a1 + np.uint64(1)], table, i1)
-                        + w2 * _decode(sflat[a2 + np.uint64(1)], table, i2)) * g1
-        v2 = np.float32(w0 * _decode(sflat[a0 + np.uint64(2)], table, i0)
-                        + w1 * _decode(sflat[a1 + np.uint64(2)], table, i1)
-                        + w2 * _decode(sflat[a2 + np.uint64(2)], table, i2)) * g2
+        v = (cw3[0, ju] * _decode(sflat[b0 + ju], table, i0) + cw3[1, ju] * _decode(sflat[b1 + ju], table, i1)
+             + cw3[2, ju] * _decode(sflat[b2 + ju], table, i2))
         if li == 0:
-            oflat[o] = v0
-            oflat[o + np.uint64(1)] = v1
-            oflat[o + np.uint64(2)] = v2
+            oflat[ob + ju] = v
         else:
-            oflat[o] += v0
-            oflat[o + np.uint64(1)] += v1
-            oflat[o + np.uint64(2)] += v2
+            oflat[ob + ju] += v
 
 
 @nb.njit(parallel=True, cache=True, error_model="numpy", fastmath=FASTMATH)
-def _depth_kernel(pts, step, y0, y1, center, radius, dmin, kinds, lvec, lnrm, lrd, inten, fb_idx, fb_w,
+def _depth_kernel(pts, pp, step, y0, y1, center, radius, dmin, kinds, lvec, lnrm, lrd, inten, fb_idx, fb_w,
                   planes, minv, nbr, tris, dirs, rel, normal, offset, seed, cube_n, stack, table, out, flags,
                   sflat, oflat, planes32, rel32):
     """Rows ``y0:y1`` of the output, one light at a time along each row.
@@ -447,18 +433,20 @@ def _depth_kernel(pts, step, y0, y1, center, radius, dmin, kinds, lvec, lnrm, lr
     Along a row the ray from each pixel mostly meets the previous pixel's
     triangle, so that triangle is held: the next :data:`CHUNK` pixels are
     tested against it and weighted in one branch-free loop the compiler
-    vectorises (:func:`ray_planes`: no square root, one division), and the
-    run of pixels it holds is gathered.  The first pixel it does not hold
-    goes to :func:`_pixel_light`, which walks on from the held triangle or,
-    when that cannot settle it, takes the general path; both give the same
-    triangle and weights as the vectorised test (which runs in float32:
-    within ~1e-6 relative, and across an edge the two triangles' weights
-    agree, so a pixel on an edge held by either gives the same picture).
-    RGB runs are gathered contiguously (:func:`_run_gather3`).
+    vectorises (:func:`ray_planes`: no square root, one division; the
+    surface points read from ``pp``, their planar copy), and the run of
+    pixels it holds is gathered.  At the first pixel it does not hold, the
+    neighbour across the edge the ray left by is held instead and tested
+    from that pixel on; a pixel neither holds goes to :func:`_pixel_light`,
+    which walks on or takes the general path.  All give the same triangle
+    and weights (the vectorised test runs in float32: within ~1e-6
+    relative, and across an edge the two triangles' weights agree, so a
+    pixel on an edge held by either gives the same picture).  RGB runs are
+    gathered contiguously (:func:`_run_flat`).
     """
     ho, wo, cout = out.shape
     hs, ws, cin = stack.shape[1], stack.shape[2], stack.shape[3]
-    fused = step == 1 and cin == 3 and cout == 3  # held runs are contiguous: _run_gather3
+    fused = step == 1 and cin == 3 and cout == 3  # held runs are contiguous: _run_flat
     nl = kinds.shape[0]
     d2min = dmin * dmin
     c0, c1, c2 = center[0], center[1], center[2]
@@ -468,6 +456,7 @@ def _depth_kernel(pts, step, y0, y1, center, radius, dmin, kinds, lvec, lnrm, lr
         tprev = np.full(nl, -1, np.int64)
         held = np.empty(CHUNK, np.uint8)
         cw = np.empty((3, CHUNK), np.float32)
+        cw3 = np.empty((3, 3 * CHUNK), np.float32)
         zero, one = np.float32(0.0), np.float32(1.0)
         c0f, c1f, c2f = np.float32(c0), np.float32(c1), np.float32(c2)
         d2minf = np.float32(d2min)
@@ -478,7 +467,9 @@ def _depth_kernel(pts, step, y0, y1, center, radius, dmin, kinds, lvec, lnrm, lr
             l0, l1, l2 = lvec[li, 0], lvec[li, 1], lvec[li, 2]
             rd2 = lrd[li] * lrd[li]
             l0f, l1f, l2f, pff, rd2f = np.float32(l0), np.float32(l1), np.float32(l2), np.float32(pf), np.float32(rd2)
+            g0, g1, g2 = inten[li, 0], inten[li, 1 % cout], inten[li, 2 % cout]
             t = -1  # the held triangle
+            switched = False  # t was taken from the previous one's neighbour and has not held a pixel yet
             i0 = i1 = i2 = 0
             xo = 0
             chunk = CHUNK_MIN
@@ -496,9 +487,9 @@ def _depth_kernel(pts, step, y0, y1, center, radius, dmin, kinds, lvec, lnrm, lr
                     for k in range(n):
                         x = np.uint64((xo + k) * step)  # unsigned indices: no wraparound test, so it vectorises
                         ku = np.uint64(k)
-                        m0 = pts[y, x, 0] - c0f
-                        m1 = pts[y, x, 1] - c1f
-                        m2 = pts[y, x, 2] - c2f
+                        m0 = pp[0, y, x] - c0f
+                        m1 = pp[1, y, x] - c1f
+                        m2 = pp[2, y, x] - c2f
                         d0, d1, d2 = l0f - pff * m0, l1f - pff * m1, l2f - pff * m2
                         dd = pff * (d0 * d0 + d1 * d1 + d2 * d2) + (one - pff)
                         kk = k30 * m0 + k31 * m1 + k32 * m2 + k33
@@ -508,8 +499,8 @@ def _depth_kernel(pts, step, y0, y1, center, radius, dmin, kinds, lvec, lnrm, lr
                         sw = w0 + w1 + w2
                         tol = np.float32(-1e-12) * (abs(w0) + abs(w1) + abs(w2))
                         # NaN depth fails every comparison, so it is never held
-                        held[ku] = ((pts[y, x, 2] > zero) & (dd >= d2minf) & (kk > zero) & (sw > zero)
-                                   & (sw * sw > np.float32(1e-18) * dd) & (w0 >= tol) & (w1 >= tol) & (w2 >= tol))
+                        held[ku] = ((pp[2, y, x] > zero) & (dd >= d2minf) & (kk > zero) & (sw > zero)
+                                    & (sw * sw > np.float32(1e-18) * dd) & (w0 >= tol) & (w1 >= tol) & (w2 >= tol))
                         w0 = w0 if w0 > zero else zero  # (a select; max() does not vectorise)
                         w1 = w1 if w1 > zero else zero
                         w2 = w2 if w2 > zero else zero
@@ -518,18 +509,33 @@ def _depth_kernel(pts, step, y0, y1, center, radius, dmin, kinds, lvec, lnrm, lr
                             cosine = -(np.float32(e0) * d0 + np.float32(e1) * d1 + np.float32(e2) * d2)
                             sc *= np.float32(4.0) * (cosine if cosine > zero else zero) / math.sqrt(dd)
                         q0, q1, q2 = r00 - m0, r01 - m1, r02 - m2
-                        cw[0, ku] = w0 * sc * (q0 * q0 + q1 * q1 + q2 * q2)
+                        v0 = w0 * sc * (q0 * q0 + q1 * q1 + q2 * q2)
                         q0, q1, q2 = r10 - m0, r11 - m1, r12 - m2
-                        cw[1, ku] = w1 * sc * (q0 * q0 + q1 * q1 + q2 * q2)
+                        v1 = w1 * sc * (q0 * q0 + q1 * q1 + q2 * q2)
                         q0, q1, q2 = r20 - m0, r21 - m1, r22 - m2
-                        cw[2, ku] = w2 * sc * (q0 * q0 + q1 * q1 + q2 * q2)
+                        v2 = w2 * sc * (q0 * q0 + q1 * q1 + q2 * q2)
+                        cw[0, ku] = v0
+                        cw[1, ku] = v1
+                        cw[2, ku] = v2
+                        # each value's weight for _run_flat: the pixel's times its channel's intensity (both
+                        # are written: a branch here would keep the loop from vectorising)
+                        k3 = np.uint64(3) * ku
+                        cw3[0, k3] = v0 * g0
+                        cw3[0, k3 + np.uint64(1)] = v0 * g1
+                        cw3[0, k3 + np.uint64(2)] = v0 * g2
+                        cw3[1, k3] = v1 * g0
+                        cw3[1, k3 + np.uint64(1)] = v1 * g1
+                        cw3[1, k3 + np.uint64(2)] = v1 * g2
+                        cw3[2, k3] = v2 * g0
+                        cw3[2, k3 + np.uint64(1)] = v2 * g1
+                        cw3[2, k3 + np.uint64(2)] = v2 * g2
                     k = 0
                     while k < n and held[k]:
                         k += 1
                     if fused:
-                        _run_gather3(sflat, table, oflat, inten, li, i0, i1, i2,
-                                     np.uint64(((i0 * hs + y) * ws + xo) * 3), np.uint64(((i1 * hs + y) * ws + xo) * 3),
-                                     np.uint64(((i2 * hs + y) * ws + xo) * 3), np.uint64((yo * wo + xo) * 3), cw, k)
+                        _run_flat(sflat, table, oflat, li, i0, i1, i2,
+                                  np.uint64(((i0 * hs + y) * ws + xo) * 3), np.uint64(((i1 * hs + y) * ws + xo) * 3),
+                                  np.uint64(((i2 * hs + y) * ws + xo) * 3), np.uint64((yo * wo + xo) * 3), cw3, 3 * k)
                     else:
                         for j in range(k):
                             _gather_add(stack, table, out, inten, li, yo, xo + j, y, (xo + j) * step, i0, i1, i2,
@@ -537,9 +543,21 @@ def _depth_kernel(pts, step, y0, y1, center, radius, dmin, kinds, lvec, lnrm, lr
                     xo += k
                     if k == n:
                         chunk = min(2 * chunk, CHUNK)
+                        switched = False
                         continue
                     chunk = CHUNK_MIN
+                    if k > 0 or not switched:
+                        # pixel xo left the held triangle: hold the neighbour across the edge it left by
+                        x = xo * step
+                        kk, w0, w1, w2 = _ray_test(planes, li, t, pts[y, x, 0] - c0, pts[y, x, 1] - c1,
+                                                   pts[y, x, 2] - c2)
+                        nxt = nbr[t, _weakest(w0, w1, w2)]
+                        if kk > 0.0 and w0 + w1 + w2 > 0.0 and nxt >= 0:
+                            t, switched = nxt, True
+                            i0, i1, i2 = tris[t, 0], tris[t, 1], tris[t, 2]
+                            continue
                 # pixel xo is not held: _pixel_light walks on from the held triangle, or takes the general path
+                switched = False
                 x = xo * step
                 m0 = pts[y, x, 0] - c0
                 m1 = pts[y, x, 1] - c1
@@ -559,7 +577,7 @@ def _depth_kernel(pts, step, y0, y1, center, radius, dmin, kinds, lvec, lnrm, lr
                 xo += 1
 
 
-def depth_relight(stack, pts, tri, lights, *, step=1, dmin):
+def depth_relight(stack, pts, tri, lights, *, step=1, dmin, planar=None):
     """Relight with the per-pixel depth method.
 
     Parameters
@@ -570,6 +588,8 @@ def depth_relight(stack, pts, tri, lights, *, step=1, dmin):
     lights : dict of arrays (see :func:`vidcomp.relight.methods._light_arrays`)
     step : int, evaluate every ``step``-th pixel in each direction
     dmin : float, metres; lights closer to a point count as this far
+    planar : (3, H, W) float32, optional: ``pts`` as three planes (the vectorised test reads those);
+        made here when not given (a dataset keeps one: ``Dataset.points_planar``)
 
     Returns
     -------
@@ -585,10 +605,12 @@ def depth_relight(stack, pts, tri, lights, *, step=1, dmin):
         return out, flags
     planes = ray_planes(tri, lights)
     planes32, rel32 = planes.astype(np.float32), tri.rel.astype(np.float32)  # for the held-triangle test, once
+    if planar is None:
+        planar = np.ascontiguousarray(pts.transpose(2, 0, 1))
     arr, table = _raw(stack)
     sflat, oflat = arr.reshape(-1), out.reshape(-1)  # flat views for the held runs (made once, outside the kernel)
     for y0, y1, release in _bands(stack, ho, step):
-        _depth_kernel(pts, step, y0, y1, tri.center, tri.radius, float(dmin), lights["kinds"],
+        _depth_kernel(pts, planar, step, y0, y1, tri.center, tri.radius, float(dmin), lights["kinds"],
                       lights["vec"], lights["nrm"], lights["rd"], lights["inten"], lights["fb_idx"],
                       lights["fb_w"], planes, tri.minv, tri.nbr, tri.tris, tri.dirs, tri.rel, tri.normal, tri.offset,
                       tri.seed, tri.cube_n, arr, table, out, flags, sflat, oflat, planes32, rel32)

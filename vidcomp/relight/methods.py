@@ -164,7 +164,8 @@ def _output_channels(dataset, lights):
 def _run(dataset, la, method, *, step=1):
     if method == "depth":
         out, flags = depth_relight(dataset.images, dataset.points, dataset.triangulation, la, step=step,
-                                   dmin=MIN_DISTANCE_FRACTION * dataset.triangulation.radius)
+                                   dmin=MIN_DISTANCE_FRACTION * dataset.triangulation.radius,
+                                   planar=dataset.points_planar)
         return out, flags
     return _superposition(dataset, *_fixed(dataset, la, method), step=step), None
 
