@@ -268,3 +268,20 @@ def test_every_float16_value_decodes_exactly():
     one = np.ones((1, 1), np.float32)
     assert np.array_equal(superpose(bits, [0], one), want)
     assert np.array_equal(superpose_sub(bits, [0], one, 1), want)
+
+
+def test_outside_shortcut_gives_the_walks_picture(phong10):
+    # a near light behind the surface sends most rays out of the sampled region: the shortcut that projects
+    # rays from surely-outside cube-map cells at once must give exactly the picture of the full walk
+    import dataclasses
+
+    from vidcomp.relight.kernels import depth_relight
+    from vidcomp.relight.methods import _light_arrays, expand_lights
+    tri = phong10.triangulation
+    b = tri.boundary
+    walk = dataclasses.replace(tri, boundary=(b[0], b[1], b[2], np.full_like(b[3], -1.0)))
+    la = _light_arrays(phong10, expand_lights(phong10, [PointLight(phong10.center + [0.05, -0.1, 0.15], 1.0)]), 3)
+    a, fa = depth_relight(phong10.images, phong10.points, tri, la, dmin=0.006)
+    c, fc = depth_relight(phong10.images, phong10.points, walk, la, dmin=0.006)
+    assert np.mean(fa & OUTSIDE != 0) > 0.2
+    assert np.array_equal(a, c) and np.array_equal(fa, fc)

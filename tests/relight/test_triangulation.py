@@ -64,3 +64,62 @@ def test_full_sphere_has_no_boundary():
     assert len(tri.boundary_edges()) == 0
     _, _, f = tri.locate(rng.normal(size=(5000, 3)))
     assert not f.any()
+
+
+def _nearest_boundary_point(tri, q, n=4001):
+    """Brute force: the boundary arcs sampled densely, the sample nearest each direction (unit vectors)."""
+    e = tri.boundary_edges()
+    a, b = tri.dirs[e[:, 0]], tri.dirs[e[:, 1]]
+    s = np.linspace(0.0, 1.0, n)[None, :, None]
+    pts = (1 - s) * a[:, None] + s * b[:, None]
+    pts = (pts / np.linalg.norm(pts, axis=2, keepdims=True)).reshape(-1, 3)
+    qn = q / np.linalg.norm(q, axis=1, keepdims=True)
+    return pts[np.argmax(qn @ pts.T, axis=1)]
+
+
+@pytest.mark.parametrize("hole", [None, (-20, 20, 30, 60)])
+def test_projection_is_the_nearest_boundary_point(hole):
+    # outside directions everywhere around the region (behind it, beside it, in a hole): each lands on the
+    # boundary point nearest to it, whichever edge the walk left by. Tolerance: the brute force samples
+    # each 5-10 degree arc every ~0.002 degrees, so it is within 1e-4 rad of the true nearest point.
+    d = quarter_sphere_directions(10.0 if hole is None else 5.0, hole=hole)
+    tri = triangulate_lights(C + 0.6 * d, C, 0.6)
+    q = np.random.default_rng(1).normal(size=(3000, 3))
+    idx, w, f = tri.locate(q)
+    out = f == OUTSIDE
+    assert out.sum() > 1000
+    p = np.einsum("mk,mkj->mj", w[out], tri.rel[idx[out]])
+    p /= np.linalg.norm(p, axis=1, keepdims=True)
+    ref = _nearest_boundary_point(tri, q[out])
+    qn = q[out] / np.linalg.norm(q[out], axis=1, keepdims=True)
+    ang = np.arccos(np.clip(np.einsum("ij,ij->i", p, qn), -1, 1))
+    ang_ref = np.arccos(np.clip(np.einsum("ij,ij->i", ref, qn), -1, 1))
+    # the same distance (ties between two equally near edges may pick either point)
+    assert np.max(np.abs(ang - ang_ref)) < 1e-4
+
+
+def test_surely_outside_cells_see_no_facet():
+    # boundary[3]: a ray from a point this near the centre whose sphere point falls in the cell meets no
+    # facet. Checked against the flat facets themselves: rays from random points to random sphere points
+    # in such cells, intersected with every facet by brute force.
+    d = quarter_sphere_directions(10.0)
+    tri = triangulate_lights(C + 0.6 * d, C, 0.6)
+    from vidcomp.relight.triangulation import _cell_index_many
+    cm2 = tri.boundary[3]
+    assert np.mean(cm2 > 0) > 0.5
+    rng = np.random.default_rng(2)
+    m = rng.normal(size=(20000, 3)) * 0.15
+    m = m[np.linalg.norm(m, axis=1) < 0.5]  # inside the light sphere
+    u = rng.normal(size=m.shape)
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    b = np.sum(m * u, 1)
+    s = -b + np.sqrt(b * b - (np.sum(m * m, 1) - 0.36))
+    q = m + s[:, None] * u
+    sure = np.sum(m * m, 1) < cm2[_cell_index_many(q, tri.cube_n)]
+    assert sure.sum() > 5000
+    m, u = m[sure], u[sure]
+    nu = u @ tri.normal.T                                            # (M, T)
+    k = tri.offset[None, :] - m @ tri.normal.T
+    hit = m[:, None, :] + (k / np.where(nu > 0, nu, 1.0))[..., None] * u[:, None, :]
+    w = np.einsum("tij,mtj->mti", tri.minv, hit)
+    assert not np.any((nu > 0) & (k > 0) & np.all(w >= -1e-9, axis=2))

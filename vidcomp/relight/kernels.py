@@ -203,7 +203,7 @@ def superpose(stack, idx, coef, out=None):
 
 @nb.njit(inline="always", error_model="numpy")
 def depth_sample(m0, m1, m2, kind, l0, l1, l2, n0, n1, n2, rd, radius, dmin, t0,
-                 minv, nbr, tris, dirs, rel, normal, offset, seed, cube_n):
+                 minv, nbr, tris, dirs, rel, normal, offset, seed, cube_n, boundary):
     """Depth-method weights of one light at one surface point.
 
     ``m`` is the surface point relative to the sphere centre; ``l`` the light
@@ -261,7 +261,7 @@ def depth_sample(m0, m1, m2, kind, l0, l1, l2, n0, n1, n2, rd, radius, dmin, t0,
         return -1, -1, -1, -1, 0.0, 0.0, 0.0, flag | MISSED
     q0, q1, q2 = m0 + s * u0, m1 + s * u1, m2 + s * u2
     t, w0, w1, w2, f = locate_ray(m0, m1, m2, u0, u1, u2, q0, q1, q2, t0, minv, nbr, tris, dirs, normal,
-                                  offset, seed, cube_n)
+                                  offset, seed, cube_n, boundary)
     i0, i1, i2 = tris[t, 0], tris[t, 1], tris[t, 2]
     flag |= f
     k = emit / denom
@@ -344,7 +344,7 @@ def _fast_walk(planes, li, t, nbr, m0, m1, m2, dd):
 
 @nb.njit(inline="always", error_model="numpy")
 def _pixel_light(valid, m0, m1, m2, li, kinds, lvec, lnrm, lrd, fb_idx, fb_w, radius, dmin, tprev, planes,
-                 minv, nbr, tris, dirs, rel, normal, offset, seed, cube_n):
+                 minv, nbr, tris, dirs, rel, normal, offset, seed, cube_n, boundary):
     """Light ``li`` at one pixel: corners and weights, the fixed-distance ones where depth cannot serve.
 
     Most pixels take the fast path: the walk starts at the previous pixel's
@@ -378,7 +378,7 @@ def _pixel_light(valid, m0, m1, m2, li, kinds, lvec, lnrm, lrd, fb_idx, fb_w, ra
     if valid:
         t, i0, i1, i2, w0, w1, w2, flag = depth_sample(
             m0, m1, m2, kinds[li], lvec[li, 0], lvec[li, 1], lvec[li, 2], lnrm[li, 0], lnrm[li, 1], lnrm[li, 2],
-            lrd[li], radius, dmin, tprev[li], minv, nbr, tris, dirs, rel, normal, offset, seed, cube_n)
+            lrd[li], radius, dmin, tprev[li], minv, nbr, tris, dirs, rel, normal, offset, seed, cube_n, boundary)
         tprev[li] = t
     if i0 < 0:
         i0, i1, i2 = fb_idx[li, 0], fb_idx[li, 1], fb_idx[li, 2]
@@ -426,7 +426,7 @@ def _run_flat(sflat, table, oflat, li, i0, i1, i2, b0, b1, b2, ob, cw3, n):
 
 @nb.njit(parallel=True, cache=True, error_model="numpy", fastmath=FASTMATH)
 def _depth_kernel(pts, pp, step, y0, y1, center, radius, dmin, kinds, lvec, lnrm, lrd, inten, fb_idx, fb_w,
-                  planes, minv, nbr, tris, dirs, rel, normal, offset, seed, cube_n, stack, table, out, flags,
+                  planes, minv, nbr, tris, dirs, rel, normal, offset, seed, cube_n, boundary, stack, table, out, flags,
                   sflat, oflat, planes32, rel32):
     """Rows ``y0:y1`` of the output, one light at a time along each row.
 
@@ -566,7 +566,7 @@ def _depth_kernel(pts, pp, step, y0, y1, center, radius, dmin, kinds, lvec, lnrm
                 tprev[li] = t
                 j0, j1, j2, w0, w1, w2, f = _pixel_light(
                     valid, m0, m1, m2, li, kinds, lvec, lnrm, lrd, fb_idx, fb_w, radius, dmin, tprev, planes,
-                    minv, nbr, tris, dirs, rel, normal, offset, seed, cube_n)
+                    minv, nbr, tris, dirs, rel, normal, offset, seed, cube_n, boundary)
                 flags[yo, xo] |= f
                 _gather_add(stack, table, out, inten, li, yo, xo, y, x, j0, j1, j2, w0, w1, w2, cin, cout)
                 # hold the triangle the walk ended in; after a projection the next pixel is
@@ -613,7 +613,7 @@ def depth_relight(stack, pts, tri, lights, *, step=1, dmin, planar=None):
         _depth_kernel(pts, planar, step, y0, y1, tri.center, tri.radius, float(dmin), lights["kinds"],
                       lights["vec"], lights["nrm"], lights["rd"], lights["inten"], lights["fb_idx"],
                       lights["fb_w"], planes, tri.minv, tri.nbr, tri.tris, tri.dirs, tri.rel, tri.normal, tri.offset,
-                      tri.seed, tri.cube_n, arr, table, out, flags, sflat, oflat, planes32, rel32)
+                      tri.seed, tri.cube_n, tri.boundary, arr, table, out, flags, sflat, oflat, planes32, rel32)
         release()
     return out, flags
 
@@ -647,7 +647,7 @@ def _bands(stack, ho, step):
 
 @nb.njit(parallel=True, cache=True, error_model="numpy")
 def _depth_weights_kernel(pts, center, radius, dmin, kinds, lvec, lnrm, lrd, fb_idx, fb_w, planes,
-                          minv, nbr, tris, dirs, rel, normal, offset, seed, cube_n, idx, wts, flags):
+                          minv, nbr, tris, dirs, rel, normal, offset, seed, cube_n, boundary, idx, wts, flags):
     h, w = pts.shape[:2]
     nl = kinds.shape[0]
     for y in nb.prange(h):
@@ -661,7 +661,7 @@ def _depth_weights_kernel(pts, center, radius, dmin, kinds, lvec, lnrm, lrd, fb_
             for li in range(nl):
                 i0, i1, i2, w0, w1, w2, f = _pixel_light(
                     valid, m0, m1, m2, li, kinds, lvec, lnrm, lrd, fb_idx, fb_w, radius, dmin, tprev, planes,
-                    minv, nbr, tris, dirs, rel, normal, offset, seed, cube_n)
+                    minv, nbr, tris, dirs, rel, normal, offset, seed, cube_n, boundary)
                 fl |= f
                 idx[li, y, x, 0], idx[li, y, x, 1], idx[li, y, x, 2] = i0, i1, i2
                 wts[li, y, x, 0], wts[li, y, x, 1], wts[li, y, x, 2] = w0, w1, w2
@@ -686,5 +686,5 @@ def depth_weights(dataset, lights, pts=None):
                           lights["vec"], lights["nrm"], lights["rd"], lights["fb_idx"], lights["fb_w"],
                           ray_planes(tri, lights), tri.minv,
                           tri.nbr, tri.tris, tri.dirs, tri.rel, tri.normal, tri.offset, tri.seed, tri.cube_n,
-                          idx, wts, flags)
+                          tri.boundary, idx, wts, flags)
     return idx, wts

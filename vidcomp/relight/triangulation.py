@@ -17,6 +17,7 @@ Barycentric coordinates are those of the ray from the centre through the
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 
@@ -46,6 +47,8 @@ class LightTriangulation:
     seed : (6 * n * n,) int32             cube-map cell -> a triangle at or near it
     cube_n : int
     spacing : float, radians              median edge length (the angular sampling step)
+    boundary : tuple, see :func:`_boundary_tables`: the region's boundary edges and, per cube-map
+                                          cell, the edges nearest to it and how far it lies outside
     """
     center: np.ndarray
     radius: float
@@ -59,11 +62,12 @@ class LightTriangulation:
     seed: np.ndarray
     cube_n: int
     spacing: float
+    boundary: tuple
 
     @property
     def arrays(self):
         """The arrays :func:`locate` takes, in its order."""
-        return self.minv, self.nbr, self.tris, self.dirs, self.seed, self.cube_n
+        return self.minv, self.nbr, self.tris, self.dirs, self.seed, self.cube_n, self.boundary
 
     def locate(self, q):
         """Locate directions.
@@ -153,8 +157,9 @@ def triangulate_lights(positions, center, radius, *, max_circumradius_factor: fl
     spacing = float(np.median(edge_ang))
     cube_n = int(np.clip(math.ceil((math.pi / 2) / max(spacing / 2, 1e-4)), 8, 256))
     seed = _build_seeds(dirs, tris, minv, cube_n)
+    boundary = _boundary_tables(rel, dirs, tris, minv, nbr, offset, float(radius), cube_n)
     return LightTriangulation(center, float(radius), rel, dirs, tris, minv, np.ascontiguousarray(normal),
-                              np.ascontiguousarray(offset), nbr, seed, cube_n, spacing)
+                              np.ascontiguousarray(offset), nbr, seed, cube_n, spacing, boundary)
 
 
 def _hull_triangles(dirs):
@@ -244,6 +249,128 @@ def _build_seeds(dirs, tris, minv, n):
     return out
 
 
+def _cube_cell_radii(n):
+    """Angular radius of each cube-map cell (the largest angle from its centre to a corner), in the
+    order of :func:`_cube_cell_centres`."""
+    centres = _cube_cell_centres(n)
+    g = np.arange(n) / n * 2 - 1
+    lo_u, lo_v = np.meshgrid(g, g, indexing="ij")
+    lo_u, lo_v = lo_u.ravel(), lo_v.ravel()
+    rho = np.zeros(len(centres))
+    for du in (0.0, 2.0 / n):
+        for dv in (0.0, 2.0 / n):
+            faces = []
+            for axis in range(3):
+                for sign in (1.0, -1.0):
+                    d = np.empty((lo_u.size, 3))
+                    d[:, axis] = sign
+                    d[:, (axis + 1) % 3] = lo_u + du
+                    d[:, (axis + 2) % 3] = lo_v + dv
+                    faces.append(d)
+            corner = np.concatenate(faces)
+            corner /= np.linalg.norm(corner, axis=1, keepdims=True)
+            rho = np.maximum(rho, np.arccos(np.clip(np.einsum("ij,ij->i", corner, centres), -1.0, 1.0)))
+    return rho
+
+
+@nb.njit(cache=True)
+def _cell_candidates(centres, rho, ea, eb, count_only, start, out):
+    """Per cell, the boundary edges that can hold the nearest boundary point of a direction in the cell.
+
+    A direction within ``rho`` of the centre is within ``rho`` of the centre's
+    distances to every edge, so its nearest edge is among those no farther
+    from the centre than the nearest plus ``2 rho``.  Returns the centres'
+    distances to the boundary (radians).
+    """
+    nc, ne = centres.shape[0], ea.shape[0]
+    dist = np.empty(nc)
+    for c in range(nc):
+        x0, x1, x2 = centres[c, 0], centres[c, 1], centres[c, 2]
+        best = -2.0
+        for e in range(ne):
+            best = max(best, _arc_cos(x0, x1, x2, ea[e, 0], ea[e, 1], ea[e, 2], eb[e, 0], eb[e, 1], eb[e, 2]))
+        dist[c] = math.acos(min(1.0, best))
+        limit = math.cos(min(math.pi, dist[c] + 2.0 * rho[c] + 1e-9))
+        k = 0
+        for e in range(ne):
+            if _arc_cos(x0, x1, x2, ea[e, 0], ea[e, 1], ea[e, 2], eb[e, 0], eb[e, 1], eb[e, 2]) >= limit:
+                if not count_only:
+                    out[start[c] + k] = e
+                k += 1
+        if count_only:
+            out[c] = k
+    return dist
+
+
+def _boundary_tables(rel, dirs, tris, minv, nbr, offset, radius, n):
+    """What :func:`_project_nearest` and the outside shortcut of :func:`locate_ray` read.
+
+    Returns ``(bnd, cstart, cedge, cm2)``:
+
+    - ``bnd`` (B, 2) int32: each boundary edge as (triangle, slot of the opposite corner);
+    - ``cstart`` (C + 1,), ``cedge``: for cube-map cell ``c``, ``cedge[cstart[c]:cstart[c + 1]]``
+      are the boundary edges its directions can be nearest to;
+    - ``cm2`` (C,) float64: a ray from a surface point ``m`` (relative to the centre) whose sphere
+      point falls in cell ``c`` surely meets no facet when ``|m|^2 < cm2[c]`` (-1: never).
+
+    Why ``cm2`` is safe: a facet point X hit by the ray has a direction in the
+    region, and X and the sphere point q lie on one line whose distance p from
+    the centre is at most ``|m|``.  When ``|m| < R1`` (R1 the smaller of the
+    facets' least distance from the centre and the sphere radius; R2 the
+    larger of the lights' greatest distance and the radius), X and q lie beyond
+    the line's nearest point, so the angle between them is at most
+    ``acos(p / R2) - acos(p / R1)``, which grows with p.  A cell whose every
+    direction lies farther than that from the region cannot see a hit.
+    """
+    bt, bs = np.nonzero(nbr < 0)
+    bnd = np.ascontiguousarray(np.stack([bt, bs], axis=1).astype(np.int32))
+    ncell = 6 * n * n
+    if len(bnd) == 0:
+        return bnd, np.zeros(ncell + 1, np.int32), np.zeros(0, np.int32), np.full(ncell, -1.0)
+    centres = _cube_cell_centres(n)
+    rho = _cube_cell_radii(n)
+    ea = np.ascontiguousarray(dirs[tris[bt, (bs + 1) % 3]])
+    eb = np.ascontiguousarray(dirs[tris[bt, (bs + 2) % 3]])
+    counts = np.zeros(ncell, np.int64)
+    dist = _cell_candidates(centres, rho, ea, eb, True, counts, counts)
+    start = np.concatenate([[0], np.cumsum(counts)])
+    edges = np.empty(start[-1], np.int64)
+    _cell_candidates(centres, rho, ea, eb, False, start, edges)
+
+    # which centres lie in the region: test the triangles whose centroid is near enough to contain them
+    cent = dirs[tris].mean(axis=1)
+    cent /= np.linalg.norm(cent, axis=1, keepdims=True)
+    reach = np.max(np.linalg.norm(dirs[tris] - cent[:, None, :], axis=2))
+    inside = np.zeros(ncell, bool)
+    far = dist > rho  # only cells clear of the boundary can be surely outside
+    cells = np.nonzero(far)[0]
+    near = cKDTree(cent).query_ball_point(centres[cells], reach * (1 + 1e-9))
+    lens = np.fromiter(map(len, near), np.int64, len(near))
+    pair_t = np.fromiter(itertools.chain.from_iterable(near), np.int64, int(lens.sum()))
+    pair_c = np.repeat(cells, lens)
+    hit = np.all(np.einsum("pij,pj->pi", minv[pair_t], centres[pair_c]) >= 0.0, axis=1)
+    inside[pair_c[hit]] = True
+    margin = np.where(far & ~inside, dist - rho - 1e-9, -1.0)
+
+    r1 = min(float(np.min(offset)), radius)
+    r2 = max(float(np.max(np.linalg.norm(rel, axis=1))), radius)
+    lo, hi = np.zeros(ncell), np.full(ncell, r1)
+    for _ in range(60):  # the largest |m| whose bound acos(m / r2) - acos(m / r1) stays below the margin
+        mid = (lo + hi) / 2
+        ok = np.arccos(mid / r2) - np.arccos(mid / r1) < margin
+        lo, hi = np.where(ok, mid, lo), np.where(ok, hi, mid)
+    cm2 = np.where(margin > 0.0, (lo * (1 - 1e-9)) ** 2, -1.0)
+
+    order = _cell_index_many(centres, n)  # cells are laid out as _cell_index computes them
+    cstart = np.zeros(ncell + 1, np.int64)
+    cstart[1:][order] = counts
+    cstart = np.cumsum(cstart)
+    cedge = edges[np.argsort(order[np.repeat(np.arange(ncell), counts)], kind="stable")].astype(np.int32)
+    out_cm2 = np.empty(ncell)
+    out_cm2[order] = cm2
+    return bnd, cstart.astype(np.int32), cedge, out_cm2
+
+
 @nb.njit(cache=True, inline="always")
 def _cell_index(x, y, z, n):
     ax, ay, az = abs(x), abs(y), abs(z)
@@ -302,14 +429,15 @@ def _project_edge(q0, q1, q2, a0, a1, a2, b0, b1, b2):
 
 
 @nb.njit(cache=True)
-def locate(q0, q1, q2, minv, nbr, tris, dirs, seed, cube_n):
+def locate(q0, q1, q2, minv, nbr, tris, dirs, seed, cube_n, boundary):
     """Locate direction q in the triangulation.
 
     Returns ``(t, w0, w1, w2, flag)``: triangle, barycentric weights of its
     corners (>= 0, sum 1) and :data:`OUTSIDE` when q lay outside the sampled
-    region and was projected onto a boundary edge.
+    region and was projected onto the nearest point of its boundary.
     """
-    t = seed[_cell_index(q0, q1, q2, cube_n)]
+    cell = _cell_index(q0, q1, q2, cube_n)
+    t = seed[cell]
     w0 = w1 = w2 = 0.0
     for _ in range(4 * tris.shape[0] + 8 if tris.shape[0] < 64 else 256):
         w0 = minv[t, 0, 0] * q0 + minv[t, 0, 1] * q1 + minv[t, 0, 2] * q2
@@ -327,10 +455,47 @@ def locate(q0, q1, q2, minv, nbr, tris, dirs, seed, cube_n):
         slot = _weakest(w0, w1, w2)
         nxt = nbr[t, slot]
         if nxt < 0:
-            return _project_out(t, slot, q0, q1, q2, minv, tris, dirs)
+            return _project_nearest(t, slot, q0, q1, q2, cell, minv, tris, dirs, boundary)
         t = nxt
-    # no convergence (degenerate walk): project onto the last triangle's weakest edge
-    slot = _weakest(w0, w1, w2)
+    # no convergence (degenerate walk): project
+    return _project_nearest(t, _weakest(w0, w1, w2), q0, q1, q2, cell, minv, tris, dirs, boundary)
+
+
+@nb.njit(cache=True, inline="always")
+def _arc_cos(c0, c1, c2, a0, a1, a2, b0, b1, b2):
+    """Cosine of the angle from unit direction c to the nearest point of the minor great-circle arc a-b."""
+    n0, n1, n2 = a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
+    nn = n0 * n0 + n1 * n1 + n2 * n2
+    ca, cb = c0 * a0 + c1 * a1 + c2 * a2, c0 * b0 + c1 * b1 + c2 * b2
+    if nn > 1e-300:
+        cn = (c0 * n0 + c1 * n1 + c2 * n2) / nn
+        p0, p1, p2 = c0 - cn * n0, c1 - cn * n1, c2 - cn * n2  # c projected onto the arc's plane
+        # within the arc's wedge: (a x p) . n >= 0 and (p x b) . n >= 0
+        if ((a1 * p2 - a2 * p1) * n0 + (a2 * p0 - a0 * p2) * n1 + (a0 * p1 - a1 * p0) * n2 >= 0.0
+                and (p1 * b2 - p2 * b1) * n0 + (p2 * b0 - p0 * b2) * n1 + (p0 * b1 - p1 * b0) * n2 >= 0.0):
+            return math.sqrt(p0 * p0 + p1 * p1 + p2 * p2)
+    return max(ca, cb)
+
+
+@nb.njit(cache=True, inline="always")
+def _project_nearest(t, slot, q0, q1, q2, cell, minv, tris, dirs, boundary):
+    """q (outside the region, in cube-map ``cell``) projected onto the nearest point of the region's boundary.
+
+    The candidates are the cell's boundary edges (:func:`_boundary_tables`);
+    without any (no boundary) the edge ``slot`` of triangle ``t`` is used.
+    """
+    bnd, cstart, cedge = boundary[0], boundary[1], boundary[2]
+    j0, j1 = cstart[cell], cstart[cell + 1]
+    if j1 > j0:
+        qn = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2)
+        c0, c1, c2 = q0 / qn, q1 / qn, q2 / qn
+        best = -2.0
+        for j in range(j0, j1):
+            e = cedge[j]
+            ia, ib = tris[bnd[e, 0], (bnd[e, 1] + 1) % 3], tris[bnd[e, 0], (bnd[e, 1] + 2) % 3]
+            cs = _arc_cos(c0, c1, c2, dirs[ia, 0], dirs[ia, 1], dirs[ia, 2], dirs[ib, 0], dirs[ib, 1], dirs[ib, 2])
+            if cs > best:
+                best, t, slot = cs, bnd[e, 0], bnd[e, 1]
     return _project_out(t, slot, q0, q1, q2, minv, tris, dirs)
 
 
@@ -361,13 +526,13 @@ def _project_out(t, slot, q0, q1, q2, minv, tris, dirs):
 
 
 @nb.njit(cache=True)
-def _locate_many(q, minv, nbr, tris, dirs, seed, cube_n):
+def _locate_many(q, minv, nbr, tris, dirs, seed, cube_n, boundary):
     m = q.shape[0]
     idx = np.empty((m, 3), np.int32)
     w = np.empty((m, 3))
     flags = np.zeros(m, np.uint8)
     for k in range(m):
-        t, a, b, c, f = locate(q[k, 0], q[k, 1], q[k, 2], minv, nbr, tris, dirs, seed, cube_n)
+        t, a, b, c, f = locate(q[k, 0], q[k, 1], q[k, 2], minv, nbr, tris, dirs, seed, cube_n, boundary)
         idx[k, 0] = tris[t, 0]
         idx[k, 1] = tris[t, 1]
         idx[k, 2] = tris[t, 2]
@@ -379,7 +544,8 @@ def _locate_many(q, minv, nbr, tris, dirs, seed, cube_n):
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
-def locate_ray(m0, m1, m2, u0, u1, u2, q0, q1, q2, t0, minv, nbr, tris, dirs, normal, offset, seed, cube_n):
+def locate_ray(m0, m1, m2, u0, u1, u2, q0, q1, q2, t0, minv, nbr, tris, dirs, normal, offset, seed, cube_n,
+               boundary):
     """Where the ray ``m + s u`` (m relative to the centre, s > 0) meets the flat triangulated surface.
 
     ``q`` is where the ray meets the sphere: it seeds the walk (unless ``t0``,
@@ -394,13 +560,21 @@ def locate_ray(m0, m1, m2, u0, u1, u2, q0, q1, q2, t0, minv, nbr, tris, dirs, no
     coordinates times ``nu`` are ``M^-1 (nu m + k u)``; one division
     normalises them at the end.
 
+    A ray whose sphere point lies in a cube-map cell surely outside the
+    region for a surface point this near the centre (``boundary[3]``, see
+    :func:`_boundary_tables`) meets no facet: it is projected at once, as
+    the walk would have projected it.
+
     Returns ``(t, w0, w1, w2, flag)`` as :func:`locate`.
     """
+    cell = _cell_index(q0, q1, q2, cube_n)
+    if m0 * m0 + m1 * m1 + m2 * m2 < boundary[3][cell]:
+        return _project_nearest(0, 0, q0, q1, q2, cell, minv, tris, dirs, boundary)
     t = t0
     from_seed = t0 < 0
     budget = 6  # steps allowed from t0 before restarting from the cube-map seed
     if from_seed:
-        t = seed[_cell_index(q0, q1, q2, cube_n)]
+        t = seed[cell]
         budget = 256
     for _ in range(256 + 6):
         nu = normal[t, 0] * u0 + normal[t, 1] * u1 + normal[t, 2] * u2
@@ -428,15 +602,15 @@ def locate_ray(m0, m1, m2, u0, u1, u2, q0, q1, q2, t0, minv, nbr, tris, dirs, no
         slot = _weakest(w0, w1, w2)
         nxt = nbr[t, slot]
         if nxt < 0:
-            if from_seed:  # projected from the seed's walk, so the result does not depend on t0
-                return _project_out(t, slot, q0, q1, q2, minv, tris, dirs)
+            if from_seed:  # decided by the seed's walk, so the result does not depend on t0
+                return _project_nearest(t, slot, q0, q1, q2, cell, minv, tris, dirs, boundary)
             nxt, budget = -1, 1
         t = nxt
         budget -= 1
         if budget == 0:
             if from_seed:
                 break
-            t = seed[_cell_index(q0, q1, q2, cube_n)]
+            t = seed[cell]
             from_seed = True
             budget = 256
-    return locate(q0, q1, q2, minv, nbr, tris, dirs, seed, cube_n)
+    return locate(q0, q1, q2, minv, nbr, tris, dirs, seed, cube_n, boundary)
