@@ -279,7 +279,7 @@ def test_outside_shortcut_gives_the_walks_picture(phong10):
     from vidcomp.relight.methods import _light_arrays, expand_lights
     tri = phong10.triangulation
     b = tri.boundary
-    walk = dataclasses.replace(tri, boundary=(b[0], b[1], b[2], np.full_like(b[3], -1.0)))
+    walk = dataclasses.replace(tri, boundary=(b[0], b[1], b[2], np.full_like(b[3], -1.0), b[4]))
     la = _light_arrays(phong10, expand_lights(phong10, [PointLight(phong10.center + [0.05, -0.1, 0.15], 1.0)]), 3)
     a, fa = depth_relight(phong10.images, phong10.points, tri, la, dmin=0.006)
     c, fc = depth_relight(phong10.images, phong10.points, walk, la, dmin=0.006)

@@ -305,13 +305,15 @@ def _cell_candidates(centres, rho, ea, eb, count_only, start, out):
 def _boundary_tables(rel, dirs, tris, minv, nbr, offset, radius, n):
     """What :func:`_project_nearest` and the outside shortcut of :func:`locate_ray` read.
 
-    Returns ``(bnd, cstart, cedge, cm2)``:
+    Returns ``(bnd, cstart, cedge, cm2, frame)``:
 
     - ``bnd`` (B, 2) int32: each boundary edge as (triangle, slot of the opposite corner);
     - ``cstart`` (C + 1,), ``cedge``: for cube-map cell ``c``, ``cedge[cstart[c]:cstart[c + 1]]``
       are the boundary edges its directions can be nearest to;
     - ``cm2`` (C,) float64: a ray from a surface point ``m`` (relative to the centre) whose sphere
-      point falls in cell ``c`` surely meets no facet when ``|m|^2 < cm2[c]`` (-1: never).
+      point falls in cell ``c`` surely meets no facet when ``|m|^2 < cm2[c]`` (-1: never);
+    - ``frame`` (B, 5, 3) float64: each edge's unit ends a, b, the unit normal n of their great
+      circle, ``n x a`` and ``b x n`` (a direction c lies in the arc's wedge when both dot c >= 0).
 
     Why ``cm2`` is safe: a facet point X hit by the ray has a direction in the
     region, and X and the sphere point q lie on one line whose distance p from
@@ -326,7 +328,8 @@ def _boundary_tables(rel, dirs, tris, minv, nbr, offset, radius, n):
     bnd = np.ascontiguousarray(np.stack([bt, bs], axis=1).astype(np.int32))
     ncell = 6 * n * n
     if len(bnd) == 0:
-        return bnd, np.zeros(ncell + 1, np.int32), np.zeros(0, np.int32), np.full(ncell, -1.0)
+        return (bnd, np.zeros(ncell + 1, np.int32), np.zeros(0, np.int32), np.full(ncell, -1.0),
+                np.zeros((0, 5, 3)))
     centres = _cube_cell_centres(n)
     rho = _cube_cell_radii(n)
     ea = np.ascontiguousarray(dirs[tris[bt, (bs + 1) % 3]])
@@ -368,7 +371,10 @@ def _boundary_tables(rel, dirs, tris, minv, nbr, offset, radius, n):
     cedge = edges[np.argsort(order[np.repeat(np.arange(ncell), counts)], kind="stable")].astype(np.int32)
     out_cm2 = np.empty(ncell)
     out_cm2[order] = cm2
-    return bnd, cstart.astype(np.int32), cedge, out_cm2
+    nrm = np.cross(ea, eb)
+    nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-300)
+    frame = np.ascontiguousarray(np.stack([ea, eb, nrm, np.cross(nrm, ea), np.cross(eb, nrm)], axis=1))
+    return bnd, cstart.astype(np.int32), cedge, out_cm2, frame
 
 
 @nb.njit(cache=True, inline="always")
@@ -484,7 +490,7 @@ def _project_nearest(t, slot, q0, q1, q2, cell, minv, tris, dirs, boundary):
     The candidates are the cell's boundary edges (:func:`_boundary_tables`);
     without any (no boundary) the edge ``slot`` of triangle ``t`` is used.
     """
-    bnd, cstart, cedge = boundary[0], boundary[1], boundary[2]
+    bnd, cstart, cedge, frame = boundary[0], boundary[1], boundary[2], boundary[4]
     j0, j1 = cstart[cell], cstart[cell + 1]
     if j1 > j0:
         qn = math.sqrt(q0 * q0 + q1 * q1 + q2 * q2)
@@ -492,8 +498,15 @@ def _project_nearest(t, slot, q0, q1, q2, cell, minv, tris, dirs, boundary):
         best = -2.0
         for j in range(j0, j1):
             e = cedge[j]
-            ia, ib = tris[bnd[e, 0], (bnd[e, 1] + 1) % 3], tris[bnd[e, 0], (bnd[e, 1] + 2) % 3]
-            cs = _arc_cos(c0, c1, c2, dirs[ia, 0], dirs[ia, 1], dirs[ia, 2], dirs[ib, 0], dirs[ib, 1], dirs[ib, 2])
+            # cosine to the arc: within its wedge (c . (n x a) >= 0, c . (b x n) >= 0) sqrt(1 - (c . n)^2),
+            # else the nearer end's
+            cn = c0 * frame[e, 2, 0] + c1 * frame[e, 2, 1] + c2 * frame[e, 2, 2]
+            if (c0 * frame[e, 3, 0] + c1 * frame[e, 3, 1] + c2 * frame[e, 3, 2] >= 0.0
+                    and c0 * frame[e, 4, 0] + c1 * frame[e, 4, 1] + c2 * frame[e, 4, 2] >= 0.0):
+                cs = math.sqrt(max(0.0, 1.0 - cn * cn))
+            else:
+                cs = max(c0 * frame[e, 0, 0] + c1 * frame[e, 0, 1] + c2 * frame[e, 0, 2],
+                         c0 * frame[e, 1, 0] + c1 * frame[e, 1, 1] + c2 * frame[e, 1, 2])
             if cs > best:
                 best, t, slot = cs, bnd[e, 0], bnd[e, 1]
     return _project_out(t, slot, q0, q1, q2, minv, tris, dirs)
