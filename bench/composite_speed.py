@@ -121,7 +121,9 @@ def main():
                                 for k in ("decode", "relight", "composite", "encode"))
             print(f"| {w}x{h} | {method} | {fps:.1f} | {dec_fps:.0f} | {shares} |", flush=True)
 
-    # long stream: memory must stay flat
+    # long stream: memory must stay flat (--long 0 skips it)
+    if args.long <= 0:
+        return
     ds = build(320, 240, 10.0)
     comp = Compositor(ds, ds, method="barycentric", active=np.ones((240, 320), bool))
     lights = lights_for(ds, args.long)
