@@ -274,7 +274,7 @@ def _cube_cell_radii(n):
 
 
 @nb.njit(cache=True)
-def _cell_candidates(centres, rho, ea, eb, count_only, start, out):
+def _cell_candidates(centres, rho, frame, count_only, start, out):
     """Per cell, the boundary edges that can hold the nearest boundary point of a direction in the cell.
 
     A direction within ``rho`` of the centre is within ``rho`` of the centre's
@@ -282,18 +282,18 @@ def _cell_candidates(centres, rho, ea, eb, count_only, start, out):
     from the centre than the nearest plus ``2 rho``.  Returns the centres'
     distances to the boundary (radians).
     """
-    nc, ne = centres.shape[0], ea.shape[0]
+    nc, ne = centres.shape[0], frame.shape[0]
     dist = np.empty(nc)
     for c in range(nc):
         x0, x1, x2 = centres[c, 0], centres[c, 1], centres[c, 2]
         best = -2.0
         for e in range(ne):
-            best = max(best, _arc_cos(x0, x1, x2, ea[e, 0], ea[e, 1], ea[e, 2], eb[e, 0], eb[e, 1], eb[e, 2]))
+            best = max(best, _frame_cos(x0, x1, x2, frame, e))
         dist[c] = math.acos(min(1.0, best))
         limit = math.cos(min(math.pi, dist[c] + 2.0 * rho[c] + 1e-9))
         k = 0
         for e in range(ne):
-            if _arc_cos(x0, x1, x2, ea[e, 0], ea[e, 1], ea[e, 2], eb[e, 0], eb[e, 1], eb[e, 2]) >= limit:
+            if _frame_cos(x0, x1, x2, frame, e) >= limit:
                 if not count_only:
                     out[start[c] + k] = e
                 k += 1
@@ -334,11 +334,14 @@ def _boundary_tables(rel, dirs, tris, minv, nbr, offset, radius, n):
     rho = _cube_cell_radii(n)
     ea = np.ascontiguousarray(dirs[tris[bt, (bs + 1) % 3]])
     eb = np.ascontiguousarray(dirs[tris[bt, (bs + 2) % 3]])
+    nrm = np.cross(ea, eb)
+    nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-300)
+    frame = np.ascontiguousarray(np.stack([ea, eb, nrm, np.cross(nrm, ea), np.cross(eb, nrm)], axis=1))
     counts = np.zeros(ncell, np.int64)
-    dist = _cell_candidates(centres, rho, ea, eb, True, counts, counts)
+    dist = _cell_candidates(centres, rho, frame, True, counts, counts)
     start = np.concatenate([[0], np.cumsum(counts)])
     edges = np.empty(start[-1], np.int64)
-    _cell_candidates(centres, rho, ea, eb, False, start, edges)
+    _cell_candidates(centres, rho, frame, False, start, edges)
 
     # which centres lie in the region: test the triangles whose centroid is near enough to contain them
     cent = dirs[tris].mean(axis=1)
@@ -371,9 +374,6 @@ def _boundary_tables(rel, dirs, tris, minv, nbr, offset, radius, n):
     cedge = edges[np.argsort(order[np.repeat(np.arange(ncell), counts)], kind="stable")].astype(np.int32)
     out_cm2 = np.empty(ncell)
     out_cm2[order] = cm2
-    nrm = np.cross(ea, eb)
-    nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-300)
-    frame = np.ascontiguousarray(np.stack([ea, eb, nrm, np.cross(nrm, ea), np.cross(eb, nrm)], axis=1))
     return bnd, cstart.astype(np.int32), cedge, out_cm2, frame
 
 
@@ -468,19 +468,18 @@ def locate(q0, q1, q2, minv, nbr, tris, dirs, seed, cube_n, boundary):
 
 
 @nb.njit(cache=True, inline="always")
-def _arc_cos(c0, c1, c2, a0, a1, a2, b0, b1, b2):
-    """Cosine of the angle from unit direction c to the nearest point of the minor great-circle arc a-b."""
-    n0, n1, n2 = a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
-    nn = n0 * n0 + n1 * n1 + n2 * n2
-    ca, cb = c0 * a0 + c1 * a1 + c2 * a2, c0 * b0 + c1 * b1 + c2 * b2
-    if nn > 1e-300:
-        cn = (c0 * n0 + c1 * n1 + c2 * n2) / nn
-        p0, p1, p2 = c0 - cn * n0, c1 - cn * n1, c2 - cn * n2  # c projected onto the arc's plane
-        # within the arc's wedge: (a x p) . n >= 0 and (p x b) . n >= 0
-        if ((a1 * p2 - a2 * p1) * n0 + (a2 * p0 - a0 * p2) * n1 + (a0 * p1 - a1 * p0) * n2 >= 0.0
-                and (p1 * b2 - p2 * b1) * n0 + (p2 * b0 - p0 * b2) * n1 + (p0 * b1 - p1 * b0) * n2 >= 0.0):
-            return math.sqrt(p0 * p0 + p1 * p1 + p2 * p2)
-    return max(ca, cb)
+def _frame_cos(c0, c1, c2, frame, e):
+    """Cosine of the angle from unit direction c to the nearest point of boundary edge ``e``'s arc.
+
+    Within the arc's wedge (``c . (n x a) >= 0`` and ``c . (b x n) >= 0``) it is
+    ``sqrt(1 - (c . n)^2)``, else the nearer end's (``frame``: see :func:`_boundary_tables`).
+    """
+    if (c0 * frame[e, 3, 0] + c1 * frame[e, 3, 1] + c2 * frame[e, 3, 2] >= 0.0
+            and c0 * frame[e, 4, 0] + c1 * frame[e, 4, 1] + c2 * frame[e, 4, 2] >= 0.0):
+        cn = c0 * frame[e, 2, 0] + c1 * frame[e, 2, 1] + c2 * frame[e, 2, 2]
+        return math.sqrt(max(0.0, 1.0 - cn * cn))
+    return max(c0 * frame[e, 0, 0] + c1 * frame[e, 0, 1] + c2 * frame[e, 0, 2],
+               c0 * frame[e, 1, 0] + c1 * frame[e, 1, 1] + c2 * frame[e, 1, 2])
 
 
 @nb.njit(cache=True, inline="always")
@@ -498,15 +497,7 @@ def _project_nearest(t, slot, q0, q1, q2, cell, minv, tris, dirs, boundary):
         best = -2.0
         for j in range(j0, j1):
             e = cedge[j]
-            # cosine to the arc: within its wedge (c . (n x a) >= 0, c . (b x n) >= 0) sqrt(1 - (c . n)^2),
-            # else the nearer end's
-            cn = c0 * frame[e, 2, 0] + c1 * frame[e, 2, 1] + c2 * frame[e, 2, 2]
-            if (c0 * frame[e, 3, 0] + c1 * frame[e, 3, 1] + c2 * frame[e, 3, 2] >= 0.0
-                    and c0 * frame[e, 4, 0] + c1 * frame[e, 4, 1] + c2 * frame[e, 4, 2] >= 0.0):
-                cs = math.sqrt(max(0.0, 1.0 - cn * cn))
-            else:
-                cs = max(c0 * frame[e, 0, 0] + c1 * frame[e, 0, 1] + c2 * frame[e, 0, 2],
-                         c0 * frame[e, 1, 0] + c1 * frame[e, 1, 1] + c2 * frame[e, 1, 2])
+            cs = _frame_cos(c0, c1, c2, frame, e)
             if cs > best:
                 best, t, slot = cs, bnd[e, 0], bnd[e, 1]
     return _project_out(t, slot, q0, q1, q2, minv, tris, dirs)
