@@ -211,9 +211,10 @@ def _neighbours(tris):
     return nbr
 
 
-def _cube_cell_centres(n):
-    g = (np.arange(n) + 0.5) / n * 2 - 1
-    u, v = np.meshgrid(g, g, indexing="ij")
+def _cube_cell_centres(n, fu=0.5, fv=0.5):
+    """A unit direction in each cube-map cell, at fractions (fu, fv) across it: (0.5, 0.5) is its
+    centre, 0 and 1 its corners.  Face by face, as :func:`_build_seeds` lays them out."""
+    u, v = np.meshgrid((np.arange(n) + fu) / n * 2 - 1, (np.arange(n) + fv) / n * 2 - 1, indexing="ij")
     u, v = u.ravel(), v.ravel()
     one = np.ones_like(u)
     faces = []
@@ -253,22 +254,10 @@ def _cube_cell_radii(n):
     """Angular radius of each cube-map cell (the largest angle from its centre to a corner), in the
     order of :func:`_cube_cell_centres`."""
     centres = _cube_cell_centres(n)
-    g = np.arange(n) / n * 2 - 1
-    lo_u, lo_v = np.meshgrid(g, g, indexing="ij")
-    lo_u, lo_v = lo_u.ravel(), lo_v.ravel()
     rho = np.zeros(len(centres))
-    for du in (0.0, 2.0 / n):
-        for dv in (0.0, 2.0 / n):
-            faces = []
-            for axis in range(3):
-                for sign in (1.0, -1.0):
-                    d = np.empty((lo_u.size, 3))
-                    d[:, axis] = sign
-                    d[:, (axis + 1) % 3] = lo_u + du
-                    d[:, (axis + 2) % 3] = lo_v + dv
-                    faces.append(d)
-            corner = np.concatenate(faces)
-            corner /= np.linalg.norm(corner, axis=1, keepdims=True)
+    for fu in (0.0, 1.0):
+        for fv in (0.0, 1.0):
+            corner = _cube_cell_centres(n, fu, fv)
             rho = np.maximum(rho, np.arccos(np.clip(np.einsum("ij,ij->i", corner, centres), -1.0, 1.0)))
     return rho
 
