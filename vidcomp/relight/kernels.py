@@ -425,7 +425,7 @@ def _run_flat(sflat, table, oflat, li, i0, i1, i2, b0, b1, b2, ob, cw3, n):
 
 
 @nb.njit(parallel=True, cache=True, error_model="numpy", fastmath=FASTMATH)
-def _depth_kernel(pts, pp, step, y0, y1, center, radius, dmin, kinds, lvec, lnrm, lrd, inten, fb_idx, fb_w,
+def _depth_kernel(pp, step, y0, y1, center, radius, dmin, kinds, lvec, lnrm, lrd, inten, fb_idx, fb_w,
                   planes, minv, nbr, tris, dirs, rel, normal, offset, seed, cube_n, boundary, stack, table, out, flags,
                   sflat, oflat, planes32, rel32):
     """Rows ``y0:y1`` of the output, one light at a time along each row.
@@ -434,7 +434,7 @@ def _depth_kernel(pts, pp, step, y0, y1, center, radius, dmin, kinds, lvec, lnrm
     triangle, so that triangle is held: the next :data:`CHUNK` pixels are
     tested against it and weighted in one branch-free loop the compiler
     vectorises (:func:`ray_planes`: no square root, one division; the
-    surface points read from ``pp``, their planar copy), and the run of
+    surface points read from ``pp``, the (3, H, W) planes), and the run of
     pixels it holds is gathered.  At the first pixel it does not hold, the
     neighbour across the edge the ray left by is held instead and tested
     from that pixel on; a pixel neither holds goes to :func:`_pixel_light`,
@@ -549,8 +549,8 @@ def _depth_kernel(pts, pp, step, y0, y1, center, radius, dmin, kinds, lvec, lnrm
                     if k > 0 or not switched:
                         # pixel xo left the held triangle: hold the neighbour across the edge it left by
                         x = xo * step
-                        kk, w0, w1, w2 = _ray_test(planes, li, t, pts[y, x, 0] - c0, pts[y, x, 1] - c1,
-                                                   pts[y, x, 2] - c2)
+                        kk, w0, w1, w2 = _ray_test(planes, li, t, pp[0, y, x] - c0, pp[1, y, x] - c1,
+                                                   pp[2, y, x] - c2)
                         nxt = nbr[t, _weakest(w0, w1, w2)]
                         if kk > 0.0 and w0 + w1 + w2 > 0.0 and nxt >= 0:
                             t, switched = nxt, True
@@ -559,10 +559,10 @@ def _depth_kernel(pts, pp, step, y0, y1, center, radius, dmin, kinds, lvec, lnrm
                 # pixel xo is not held: _pixel_light walks on from the held triangle, or takes the general path
                 switched = False
                 x = xo * step
-                m0 = pts[y, x, 0] - c0
-                m1 = pts[y, x, 1] - c1
-                m2 = pts[y, x, 2] - c2
-                valid = m0 == m0 and pts[y, x, 2] > 0.0
+                m0 = pp[0, y, x] - c0
+                m1 = pp[1, y, x] - c1
+                m2 = pp[2, y, x] - c2
+                valid = m0 == m0 and pp[2, y, x] > 0.0
                 tprev[li] = t
                 j0, j1, j2, w0, w1, w2, f = _pixel_light(
                     valid, m0, m1, m2, li, kinds, lvec, lnrm, lrd, fb_idx, fb_w, radius, dmin, tprev, planes,
@@ -610,7 +610,7 @@ def depth_relight(stack, pts, tri, lights, *, step=1, dmin, planar=None):
     arr, table = _raw(stack)
     sflat, oflat = arr.reshape(-1), out.reshape(-1)  # flat views for the held runs (made once, outside the kernel)
     for y0, y1, release in _bands(stack, ho, step):
-        _depth_kernel(pts, planar, step, y0, y1, tri.center, tri.radius, float(dmin), lights["kinds"],
+        _depth_kernel(planar, step, y0, y1, tri.center, tri.radius, float(dmin), lights["kinds"],
                       lights["vec"], lights["nrm"], lights["rd"], lights["inten"], lights["fb_idx"],
                       lights["fb_w"], planes, tri.minv, tri.nbr, tri.tris, tri.dirs, tri.rel, tri.normal, tri.offset,
                       tri.seed, tri.cube_n, tri.boundary, arr, table, out, flags, sflat, oflat, planes32, rel32)
