@@ -272,7 +272,8 @@ def test_every_float16_value_decodes_exactly():
 
 def test_outside_shortcut_gives_the_walks_picture(phong10):
     # a near light behind the surface sends most rays out of the sampled region: the shortcut that projects
-    # rays from surely-outside cube-map cells at once must give exactly the picture of the full walk
+    # rays from surely-outside cube-map cells at once must give the picture of the full walk (the same
+    # pixels projected onto the same points, to rounding: the runs of outside pixels are computed together)
     import dataclasses
 
     from vidcomp.relight.kernels import depth_relight
@@ -284,4 +285,44 @@ def test_outside_shortcut_gives_the_walks_picture(phong10):
     a, fa = depth_relight(phong10.images, phong10.points, tri, la, dmin=0.006)
     c, fc = depth_relight(phong10.images, phong10.points, walk, la, dmin=0.006)
     assert np.mean(fa & OUTSIDE != 0) > 0.2
-    assert np.array_equal(a, c) and np.array_equal(fa, fc)
+    assert np.allclose(a, c, rtol=EXACT_REL, atol=EXACT_REL * a.max()) and np.array_equal(fa, fc)
+
+
+@pytest.mark.parametrize("rgb", [False, True])
+def test_outside_runs_give_the_per_pixel_picture(phong10, rgb):
+    """Runs of rays that leave the sampled region are tested and projected together (vectorised); each
+    pixel must get what the per-pixel path gives it (depth_weights: no held triangle, no runs): for rays
+    the bound calls surely outside, for rays whose walk from the seed reaches the boundary, and for points
+    beyond the light sphere, whose rays miss it (the fixed-distance weights)."""
+    import copy
+
+    from vidcomp.relight.kernels import depth_relight, depth_weights
+    from vidcomp.relight.methods import MIN_DISTANCE_FRACTION, _light_arrays, expand_lights
+    from vidcomp.relight.triangulation import _cell_index_many
+    ds = copy.copy(phong10)
+    if rgb:  # three channels: the runs are gathered contiguously
+        ds.images = np.ascontiguousarray(phong10.images * np.array([1.0, 0.6, 0.3], np.float32))
+    tri = ds.triangulation
+    lights = [PointLight(ds.center + [0.05, -0.1, 0.15], [1.0, 0.7, 0.2]),
+              DirectionalLight(angles_to_dirs(30.0, 75.0), 1.0)]
+    m = ds.points.reshape(-1, 3).astype(np.float64) - tri.center
+    kinds = np.zeros(2, np.int64)
+    for light in lights:
+        la = _light_arrays(ds, expand_lights(ds, [light]), 3)
+        out, flags = depth_relight(ds.images, ds.points, tri, la, dmin=MIN_DISTANCE_FRACTION * tri.radius)
+        idx, w = depth_weights(ds, la)
+        img = ds.images.transpose(1, 2, 0, 3)  # (H, W, N, C)
+        ref = sum(w[0, ..., k, None] * np.take_along_axis(img, idx[0, ..., k, None, None].astype(np.int64), 2)[:, :, 0]
+                  for k in range(3)) * la["inten"][0]
+        assert np.allclose(out, ref, rtol=EXACT_REL, atol=EXACT_REL * ref.max())
+        out_px = (flags & OUTSIDE != 0).ravel()
+        if isinstance(light, PointLight):
+            d = light.position - ds.center - m
+            u = d / np.linalg.norm(d, axis=1, keepdims=True)
+        else:
+            u = np.broadcast_to(la["vec"][0], m.shape)
+        b = np.sum(m * u, 1)
+        q = m + (-b + np.sqrt(np.maximum(b * b - np.sum(m * m, 1) + tri.radius ** 2, 0)))[:, None] * u
+        sure = np.sum(m * m, 1) < tri.boundary[3][_cell_index_many(q, tri.cube_n)]
+        kinds += np.sum(out_px & sure), np.sum(out_px & ~sure)
+    assert np.all(kinds > 500)  # both kinds of outside ray are there in numbers

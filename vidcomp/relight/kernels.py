@@ -24,7 +24,7 @@ from llvmlite import ir
 from numba import types
 from numba.extending import intrinsic, overload
 
-from .triangulation import OUTSIDE, _weakest, locate_ray
+from .triangulation import OUTSIDE, _cell_index, _weakest, locate_ray
 
 __all__ = ["F16_TABLE", "superpose", "superpose_sub", "depth_relight", "NO_DEPTH", "CLAMPED", "MISSED", "OUTSIDE"]
 
@@ -390,6 +390,7 @@ def _pixel_light(valid, m0, m1, m2, li, kinds, lvec, lnrm, lrd, fb_idx, fb_w, ra
 # doubles while the triangle holds all of it and falls back after a break, so short
 # runs (small images, many lights' edges) waste little
 CHUNK_MIN, CHUNK = 16, 64
+OUTSIDE_STEPS = 16  # the longest walk from a seed to the boundary an outside run repeats
 
 
 @nb.njit(inline="always")
@@ -424,6 +425,158 @@ def _run_flat(sflat, table, oflat, li, i0, i1, i2, b0, b1, b2, ob, cw3, n):
             oflat[ob + ju] += v
 
 
+@nb.njit(inline="always", error_model="numpy")
+def _outside_point(pp, y, x, c0, c1, c2, radius, pf, l0, l1, l2):
+    """The surface point m (relative to the centre), the ray's direction u toward the light, where it
+    meets the light sphere q, ``dd`` (|L - m|^2; 1 for a directional light), |m|^2, and whether it meets
+    the sphere ahead at all (as :func:`depth_sample` tests: a point beyond the sphere may not)."""
+    m0 = pp[0, y, x] - c0
+    m1 = pp[1, y, x] - c1
+    m2 = pp[2, y, x] - c2
+    d0, d1, d2 = l0 - pf * m0, l1 - pf * m1, l2 - pf * m2
+    dd = pf * (d0 * d0 + d1 * d1 + d2 * d2) + (1.0 - pf)
+    inv = 1.0 / math.sqrt(dd)
+    u0, u1, u2 = d0 * inv, d1 * inv, d2 * inv
+    mm = m0 * m0 + m1 * m1 + m2 * m2
+    b = m0 * u0 + m1 * u1 + m2 * u2
+    disc = b * b - (mm - radius * radius)
+    s = -b + math.sqrt(disc if disc > 0.0 else 0.0)
+    return m0, m1, m2, u0, u1, u2, m0 + s * u0, m1 + s * u1, m2 + s * u2, dd, mm, (disc >= 0.0) & (s > 0.0)
+
+
+@nb.njit(cache=True, error_model="numpy", fastmath=FASTMATH)
+def _outside_run(pp, y, xo, n, step, c0, c1, c2, radius, d2min, pf, l0, l1, l2, e0, e1, e2, lambertian, rd2,
+                 g0, g1, g2, li, planes, nbr, seed, tris, dirs, rel, cube_n, boundary, obuf, ok, oarg, path, cw, cw3):
+    """How many of the ``n`` pixels from ``xo`` on leave the sampled region and project onto one boundary edge.
+
+    The vectorised form of what :func:`locate_ray` and :func:`_project_nearest`
+    decide for such pixels, for the runs of them a near light behind the
+    sampled directions sends along rows.  A pixel belongs to the run when its
+    sphere point lies in the first pixel's cube-map cell and either (as the
+    first pixel) the cell is surely outside for it (``boundary[3]``), or its
+    walk from the cell's seed takes the first pixel's steps to the boundary
+    (tested step by step with :func:`ray_planes`, as the fast walk tests),
+    and the same candidate edge is nearest (compared by the signed square of
+    the cosine: the order of the scalar path's cosine, without its square
+    root).  For the run, ``cw`` and ``cw3`` get the weights of the edge's two
+    ends (corners 0 and 1; corner 2's weight is 0), as the held path writes
+    them.  Returns ``(run length, end a, end b)``; 0 when the first pixel is
+    not such a pixel.
+    """
+    bnd, cstart, cedge, cm2, frame = boundary[0], boundary[1], boundary[2], boundary[3], boundary[4]
+    rinv = 1.0 / radius
+    for k in range(n):
+        x = np.uint64((xo + k) * step)
+        ku = np.uint64(k)
+        m0, m1, m2, u0, u1, u2, q0, q1, q2, dd, mm, ahead = _outside_point(pp, y, x, c0, c1, c2, radius, pf, l0,
+                                                                           l1, l2)
+        ok[ku] = (pp[2, y, x] > 0.0) & (dd >= d2min) & ahead
+        sc = 1.0 / (pf * dd + (1.0 - pf) * rd2)
+        if lambertian:
+            cosine = -(e0 * u0 + e1 * u1 + e2 * u2)
+            sc *= 4.0 * (cosine if cosine > 0.0 else 0.0)
+        obuf[0, ku], obuf[1, ku], obuf[2, ku] = m0, m1, m2
+        obuf[3, ku], obuf[4, ku], obuf[5, ku] = q0 * rinv, q1 * rinv, q2 * rinv
+        obuf[6, ku], obuf[7, ku], obuf[8, ku], obuf[9, ku] = sc, -2.0, dd, mm
+    if not ok[0]:
+        return 0, 0, 0
+    cell = _cell_index(obuf[3, 0], obuf[4, 0], obuf[5, 0], cube_n)
+    for k in range(1, n):
+        if not ok[k] or _cell_index(obuf[3, k], obuf[4, k], obuf[5, k], cube_n) != cell:
+            n = k
+            break
+    bound = cm2[cell]
+    if obuf[9, 0] < bound:
+        for k in range(n):
+            ok[k] = obuf[9, k] < bound
+    else:
+        # the first pixel's walk from the seed, as locate_ray walks it; it must end at the boundary
+        t = seed[cell]
+        steps = 0
+        m0, m1, m2, dd = obuf[0, 0], obuf[1, 0], obuf[2, 0], obuf[8, 0]
+        while t >= 0:
+            if steps == path.shape[0]:
+                return 0, 0, 0
+            kk, w0, w1, w2 = _ray_test(planes, li, t, m0, m1, m2)
+            sw = w0 + w1 + w2
+            if kk <= 0.0 or sw <= 0.0 or sw * sw <= 1e-18 * dd:
+                return 0, 0, 0
+            tol = -1e-12 * (abs(w0) + abs(w1) + abs(w2))
+            if w0 >= tol and w1 >= tol and w2 >= tol:
+                return 0, 0, 0  # it meets a facet
+            slot = _weakest(w0, w1, w2)
+            path[steps, 0], path[steps, 1] = t, slot
+            steps += 1
+            t = nbr[t, slot]
+        for i in range(steps):
+            t, slot = path[i, 0], path[i, 1]
+            for k in range(n):
+                ku = np.uint64(k)
+                kk, w0, w1, w2 = _ray_test(planes, li, t, obuf[0, ku], obuf[1, ku], obuf[2, ku])
+                sw = w0 + w1 + w2
+                tol = -1e-12 * (abs(w0) + abs(w1) + abs(w2))
+                one = (w1 < w0) & (w1 <= w2)  # _weakest, as selects
+                two = (w2 < w0) & (w2 < w1)
+                same = one if slot == 1 else (two if slot == 2 else ~(one | two))
+                ws = w1 if slot == 1 else (w2 if slot == 2 else w0)
+                ok[ku] = ok[ku] & (kk > 0.0) & (sw > 0.0) & (sw * sw > 1e-18 * obuf[8, ku]) & same & (ws < tol)
+    best = obuf[7]
+    for j in range(cstart[cell], cstart[cell + 1]):
+        e = cedge[j]
+        a0, a1, a2 = frame[e, 0, 0], frame[e, 0, 1], frame[e, 0, 2]
+        b0, b1, b2 = frame[e, 1, 0], frame[e, 1, 1], frame[e, 1, 2]
+        n0, n1, n2 = frame[e, 2, 0], frame[e, 2, 1], frame[e, 2, 2]
+        f0, f1, f2 = frame[e, 3, 0], frame[e, 3, 1], frame[e, 3, 2]
+        h0, h1, h2 = frame[e, 4, 0], frame[e, 4, 1], frame[e, 4, 2]
+        for k in range(n):
+            ku = np.uint64(k)
+            v0, v1, v2 = obuf[3, ku], obuf[4, ku], obuf[5, ku]
+            cn = v0 * n0 + v1 * n1 + v2 * n2
+            ca = v0 * a0 + v1 * a1 + v2 * a2
+            cb = v0 * b0 + v1 * b1 + v2 * b2
+            ce = ca if ca > cb else cb
+            wedge = (v0 * f0 + v1 * f1 + v2 * f2 >= 0.0) & (v0 * h0 + v1 * h1 + v2 * h2 >= 0.0)
+            score = (1.0 - cn * cn) if wedge else ce * abs(ce)
+            better = score > best[ku]
+            best[ku] = score if better else best[ku]
+            oarg[ku] = np.int32(j) if better else oarg[ku]
+    j0 = oarg[0]
+    k = 1
+    while k < n and ok[k] and oarg[k] == j0:
+        k += 1
+    e = cedge[j0]
+    t, slot = bnd[e, 0], bnd[e, 1]
+    ia, ib = tris[t, (slot + 1) % 3], tris[t, (slot + 2) % 3]
+    a0, a1, a2 = dirs[ia, 0], dirs[ia, 1], dirs[ia, 2]
+    b0, b1, b2 = dirs[ib, 0], dirs[ib, 1], dirs[ib, 2]
+    ab = a0 * b0 + a1 * b1 + a2 * b2
+    ri = 1.0 / max(1.0 - ab * ab, 1e-300)  # the ends are unit vectors
+    ra0, ra1, ra2 = rel[ia, 0], rel[ia, 1], rel[ia, 2]
+    rb0, rb1, rb2 = rel[ib, 0], rel[ib, 1], rel[ib, 2]
+    for kk in range(k):
+        ku = np.uint64(kk)
+        v0, v1, v2 = obuf[3, ku], obuf[4, ku], obuf[5, ku]
+        qa = v0 * a0 + v1 * a1 + v2 * a2
+        qb = v0 * b0 + v1 * b1 + v2 * b2
+        wa = (qa - qb * ab) * ri  # the arc's nearest point s a + t b (:func:`_project_edge`)
+        wb = (qb - qa * ab) * ri
+        inner = (wa >= 0.0) & (wb >= 0.0)
+        wa = wa if inner else (1.0 if qa >= qb else 0.0)
+        wb = wb if inner else (0.0 if qa >= qb else 1.0)
+        m0, m1, m2 = obuf[0, ku], obuf[1, ku], obuf[2, ku]
+        sc = obuf[6, ku] / (wa + wb)
+        p0, p1, p2 = ra0 - m0, ra1 - m1, ra2 - m2
+        va = np.float32(wa * sc * (p0 * p0 + p1 * p1 + p2 * p2))
+        p0, p1, p2 = rb0 - m0, rb1 - m1, rb2 - m2
+        vb = np.float32(wb * sc * (p0 * p0 + p1 * p1 + p2 * p2))
+        cw[0, ku], cw[1, ku], cw[2, ku] = va, vb, np.float32(0.0)
+        k3 = np.uint64(3) * ku
+        cw3[0, k3], cw3[0, k3 + np.uint64(1)], cw3[0, k3 + np.uint64(2)] = va * g0, va * g1, va * g2
+        cw3[1, k3], cw3[1, k3 + np.uint64(1)], cw3[1, k3 + np.uint64(2)] = vb * g0, vb * g1, vb * g2
+        cw3[2, k3], cw3[2, k3 + np.uint64(1)], cw3[2, k3 + np.uint64(2)] = 0.0, 0.0, 0.0
+    return k, ia, ib
+
+
 @nb.njit(parallel=True, cache=True, error_model="numpy", fastmath=FASTMATH)
 def _depth_kernel(pp, step, y0, y1, center, radius, dmin, kinds, lvec, lnrm, lrd, inten, fb_idx, fb_w,
                   planes, minv, nbr, tris, dirs, rel, normal, offset, seed, cube_n, boundary, stack, table, out, flags,
@@ -441,8 +594,10 @@ def _depth_kernel(pp, step, y0, y1, center, radius, dmin, kinds, lvec, lnrm, lrd
     which walks on or takes the general path.  All give the same triangle
     and weights (the vectorised test runs in float32: within ~1e-6
     relative, and across an edge the two triangles' weights agree, so a
-    pixel on an edge held by either gives the same picture).  RGB runs are
-    gathered contiguously (:func:`_run_flat`).
+    pixel on an edge held by either gives the same picture).  After a pixel
+    whose ray left the sampled region, the next pixels are tested together
+    for the same decision and projection (:func:`_outside_run`).  RGB runs
+    are gathered contiguously (:func:`_run_flat`).
     """
     ho, wo, cout = out.shape
     hs, ws, cin = stack.shape[1], stack.shape[2], stack.shape[3]
@@ -457,6 +612,10 @@ def _depth_kernel(pp, step, y0, y1, center, radius, dmin, kinds, lvec, lnrm, lrd
         held = np.empty(CHUNK, np.uint8)
         cw = np.empty((3, CHUNK), np.float32)
         cw3 = np.empty((3, 3 * CHUNK), np.float32)
+        obuf = np.empty((10, CHUNK))
+        path = np.empty((OUTSIDE_STEPS, 2), np.int64)
+        ok = np.empty(CHUNK, np.bool_)
+        oarg = np.empty(CHUNK, np.int32)
         zero, one = np.float32(0.0), np.float32(1.0)
         c0f, c1f, c2f = np.float32(c0), np.float32(c1), np.float32(c2)
         d2minf = np.float32(d2min)
@@ -470,6 +629,8 @@ def _depth_kernel(pp, step, y0, y1, center, radius, dmin, kinds, lvec, lnrm, lrd
             g0, g1, g2 = inten[li, 0], inten[li, 1 % cout], inten[li, 2 % cout]
             t = -1  # the held triangle
             switched = False  # t was taken from the previous one's neighbour and has not held a pixel yet
+            otry = False  # the last pixel was projected from outside the region: try an outside run
+            oskip = 0  # outside pixels left to take one by one after a failed try
             i0 = i1 = i2 = 0
             xo = 0
             chunk = CHUNK_MIN
@@ -556,6 +717,27 @@ def _depth_kernel(pp, step, y0, y1, center, radius, dmin, kinds, lvec, lnrm, lrd
                             t, switched = nxt, True
                             i0, i1, i2 = tris[t, 0], tris[t, 1], tris[t, 2]
                             continue
+                if otry:
+                    n = min(chunk, wo - xo)
+                    k, ja, jb = _outside_run(pp, y, xo, n, step, c0, c1, c2, radius, d2min, pf, l0, l1, l2, e0, e1,
+                                             e2, lambertian, rd2, g0, g1, g2, li, planes, nbr, seed, tris, dirs, rel,
+                                             cube_n, boundary, obuf, ok, oarg, path, cw, cw3)
+                    if k > 0:
+                        if fused:
+                            _run_flat(sflat, table, oflat, li, ja, jb, ja,
+                                      np.uint64(((ja * hs + y) * ws + xo) * 3), np.uint64(((jb * hs + y) * ws + xo) * 3),
+                                      np.uint64(((ja * hs + y) * ws + xo) * 3), np.uint64((yo * wo + xo) * 3), cw3,
+                                      3 * k)
+                        else:
+                            for j in range(k):
+                                _gather_add(stack, table, out, inten, li, yo, xo + j, y, (xo + j) * step, ja, jb, ja,
+                                            cw[0, j], cw[1, j], cw[2, j], cin, cout)
+                        for j in range(k):
+                            flags[yo, xo + j] |= OUTSIDE
+                        xo += k
+                        chunk = min(2 * chunk, CHUNK) if k == n else CHUNK_MIN
+                        continue
+                    otry, oskip, chunk = False, 8, CHUNK_MIN
                 # pixel xo is not held: _pixel_light walks on from the held triangle, or takes the general path
                 switched = False
                 x = xo * step
@@ -572,6 +754,10 @@ def _depth_kernel(pp, step, y0, y1, center, radius, dmin, kinds, lvec, lnrm, lrd
                 # hold the triangle the walk ended in; after a projection the next pixel is
                 # likely outside too, and its general walk then starts from the seed at once
                 t = tprev[li] if f & OUTSIDE == 0 else -1
+                if f & OUTSIDE:
+                    otry, oskip = oskip == 0, max(oskip - 1, 0)
+                else:
+                    oskip = 0  # back in the region: the next outside pixel may start a run at once
                 if t >= 0:
                     i0, i1, i2 = tris[t, 0], tris[t, 1], tris[t, 2]
                 xo += 1
