@@ -8,7 +8,10 @@ bytes written), which is half the copy's time: a method that touches each
 byte once, at the copy's bandwidth, is at 1.0x roofline.  (Sessions 1 and 2
 printed the first ratio under the name of the second.)  The depth method is
 also compared with a straightforward numpy implementation (vectorised, fancy
-indexing).
+indexing).  The last column counts, for the depth method, the surface
+points it reads too (three float32 per pixel, once per image; the other
+methods read none): the bytes it must touch.  "x roofline" leaves them out,
+as sessions 1 to 4 printed it.
 
     python bench/relight_speed.py [--sizes 720x480,1920x1080] [--step 10]
 """
@@ -68,13 +71,15 @@ def main():
     args = ap.parse_args()
     print(f"# relight speed ({machine()})")
     print("| size | lights | method | ms/image (median +- half range) | images/s | copy ms | x copy | roofline ms "
-          "| x roofline |")
-    print("|---|---|---|---|---|---|---|---|---|")
+          "| x roofline | x roofline, points counted |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for size in args.sizes.split(","):
         w, h = map(int, size.split("x"))
         ds = build(w, h, args.step)
         near1, lights3 = bench_lights(ds)
         _ = ds.points, ds.triangulation
+        pts_src = ds.points_planar
+        pts_dst = np.empty_like(pts_src)
         for nl, lights in ((1, lights3[:1]), (3, lights3)):
             for method in ("nearest", "barycentric", "depth"):
                 ls = near1 if (method == "depth" and nl == 1) else lights
@@ -90,9 +95,12 @@ def main():
                     np.copyto(out_dst, out_src)
                 t_copy, _ = timeit(copy)
                 t_roof = t_copy / 2  # a copy reads and writes every byte
+                # the depth method also reads each pixel's surface point (float32 x 3, once per image)
+                t_pts = timeit(lambda: np.copyto(pts_dst, pts_src))[0] / 2 if method == "depth" else 0.0
                 t, spread = timeit(lambda: relight(ds, ls, method=method))
                 print(f"| {w}x{h} | {nl} | {method} | {1e3 * t:.2f} +- {1e3 * spread:.2f} | {1 / t:.1f} | "
-                      f"{1e3 * t_copy:.2f} | {t / t_copy:.2f} | {1e3 * t_roof:.2f} | {t / t_roof:.2f} |", flush=True)
+                      f"{1e3 * t_copy:.2f} | {t / t_copy:.2f} | {1e3 * t_roof:.2f} | {t / t_roof:.2f} | "
+                      f"{t / (t_roof + t_pts):.2f} |", flush=True)
         t_np, _ = timeit(lambda: numpy_depth(ds, near1[0]), repeat=3)
         t_d, _ = timeit(lambda: relight(ds, near1, method="depth"))
         a = numpy_depth(ds, near1[0])
