@@ -24,7 +24,7 @@ from llvmlite import ir
 from numba import types
 from numba.extending import intrinsic, overload
 
-from .triangulation import OUTSIDE, _cell_index, _weakest, locate_ray
+from .triangulation import OUTSIDE, _cell_index, _project_edge, _weakest, locate_ray
 
 __all__ = ["F16_TABLE", "superpose", "superpose_sub", "depth_relight", "NO_DEPTH", "CLAMPED", "MISSED", "OUTSIDE"]
 
@@ -425,23 +425,19 @@ def _run_flat(sflat, table, oflat, li, i0, i1, i2, b0, b1, b2, ob, cw3, n):
             oflat[ob + ju] += v
 
 
-@nb.njit(inline="always", error_model="numpy")
-def _outside_point(pp, y, x, c0, c1, c2, radius, pf, l0, l1, l2):
-    """The surface point m (relative to the centre), the ray's direction u toward the light, where it
-    meets the light sphere q, ``dd`` (|L - m|^2; 1 for a directional light), |m|^2, and whether it meets
-    the sphere ahead at all (as :func:`depth_sample` tests: a point beyond the sphere may not)."""
-    m0 = pp[0, y, x] - c0
-    m1 = pp[1, y, x] - c1
-    m2 = pp[2, y, x] - c2
-    d0, d1, d2 = l0 - pf * m0, l1 - pf * m1, l2 - pf * m2
-    dd = pf * (d0 * d0 + d1 * d1 + d2 * d2) + (1.0 - pf)
-    inv = 1.0 / math.sqrt(dd)
-    u0, u1, u2 = d0 * inv, d1 * inv, d2 * inv
-    mm = m0 * m0 + m1 * m1 + m2 * m2
-    b = m0 * u0 + m1 * u1 + m2 * u2
-    disc = b * b - (mm - radius * radius)
-    s = -b + math.sqrt(disc if disc > 0.0 else 0.0)
-    return m0, m1, m2, u0, u1, u2, m0 + s * u0, m1 + s * u1, m2 + s * u2, dd, mm, (disc >= 0.0) & (s > 0.0)
+@nb.njit(inline="always")
+def _gather_run(fused, stack, table, out, sflat, oflat, inten, li, yo, xo, y, step, i0, i1, i2, cw, cw3, k):
+    """Light ``li``'s share over ``k`` pixels from ``xo`` on that share their corners: one flat loop over
+    the contiguous pixel x channel values where it can (:func:`_run_flat`), else pixel by pixel."""
+    if fused:
+        hs, ws, wo = stack.shape[1], stack.shape[2], out.shape[1]
+        _run_flat(sflat, table, oflat, li, i0, i1, i2,
+                  np.uint64(((i0 * hs + y) * ws + xo) * 3), np.uint64(((i1 * hs + y) * ws + xo) * 3),
+                  np.uint64(((i2 * hs + y) * ws + xo) * 3), np.uint64((yo * wo + xo) * 3), cw3, 3 * k)
+    else:
+        for j in range(k):
+            _gather_add(stack, table, out, inten, li, yo, xo + j, y, (xo + j) * step, i0, i1, i2,
+                        cw[0, j], cw[1, j], cw[2, j], stack.shape[3], out.shape[2])
 
 
 @nb.njit(cache=True, error_model="numpy", fastmath=FASTMATH)
@@ -468,9 +464,20 @@ def _outside_run(pp, y, xo, n, step, c0, c1, c2, radius, d2min, pf, l0, l1, l2, 
     for k in range(n):
         x = np.uint64((xo + k) * step)
         ku = np.uint64(k)
-        m0, m1, m2, u0, u1, u2, q0, q1, q2, dd, mm, ahead = _outside_point(pp, y, x, c0, c1, c2, radius, pf, l0,
-                                                                           l1, l2)
-        ok[ku] = (pp[2, y, x] > 0.0) & (dd >= d2min) & ahead
+        m0 = pp[0, y, x] - c0
+        m1 = pp[1, y, x] - c1
+        m2 = pp[2, y, x] - c2
+        d0, d1, d2 = l0 - pf * m0, l1 - pf * m1, l2 - pf * m2
+        dd = pf * (d0 * d0 + d1 * d1 + d2 * d2) + (1.0 - pf)  # |L - m|^2; 1 for a directional light
+        inv = 1.0 / math.sqrt(dd)
+        u0, u1, u2 = d0 * inv, d1 * inv, d2 * inv
+        mm = m0 * m0 + m1 * m1 + m2 * m2
+        b = m0 * u0 + m1 * u1 + m2 * u2
+        disc = b * b - (mm - radius * radius)
+        s = -b + math.sqrt(disc if disc > 0.0 else 0.0)
+        q0, q1, q2 = m0 + s * u0, m1 + s * u1, m2 + s * u2  # where the ray meets the light sphere
+        # the ray must meet the sphere ahead, as depth_sample tests (a point beyond the sphere may miss it)
+        ok[ku] = (pp[2, y, x] > 0.0) & (dd >= d2min) & (disc >= 0.0) & (s > 0.0)
         sc = 1.0 / (pf * dd + (1.0 - pf) * rd2)
         if lambertian:
             cosine = -(e0 * u0 + e1 * u1 + e2 * u2)
@@ -549,20 +556,11 @@ def _outside_run(pp, y, xo, n, step, c0, c1, c2, radius, d2min, pf, l0, l1, l2, 
     ia, ib = tris[t, (slot + 1) % 3], tris[t, (slot + 2) % 3]
     a0, a1, a2 = dirs[ia, 0], dirs[ia, 1], dirs[ia, 2]
     b0, b1, b2 = dirs[ib, 0], dirs[ib, 1], dirs[ib, 2]
-    ab = a0 * b0 + a1 * b1 + a2 * b2
-    ri = 1.0 / max(1.0 - ab * ab, 1e-300)  # the ends are unit vectors
     ra0, ra1, ra2 = rel[ia, 0], rel[ia, 1], rel[ia, 2]
     rb0, rb1, rb2 = rel[ib, 0], rel[ib, 1], rel[ib, 2]
     for kk in range(k):
         ku = np.uint64(kk)
-        v0, v1, v2 = obuf[3, ku], obuf[4, ku], obuf[5, ku]
-        qa = v0 * a0 + v1 * a1 + v2 * a2
-        qb = v0 * b0 + v1 * b1 + v2 * b2
-        wa = (qa - qb * ab) * ri  # the arc's nearest point s a + t b (:func:`_project_edge`)
-        wb = (qb - qa * ab) * ri
-        inner = (wa >= 0.0) & (wb >= 0.0)
-        wa = wa if inner else (1.0 if qa >= qb else 0.0)
-        wb = wb if inner else (0.0 if qa >= qb else 1.0)
+        wa, wb = _project_edge(obuf[3, ku], obuf[4, ku], obuf[5, ku], a0, a1, a2, b0, b1, b2)
         m0, m1, m2 = obuf[0, ku], obuf[1, ku], obuf[2, ku]
         sc = obuf[6, ku] / (wa + wb)
         p0, p1, p2 = ra0 - m0, ra1 - m1, ra2 - m2
@@ -599,8 +597,8 @@ def _depth_kernel(pp, step, y0, y1, center, radius, dmin, kinds, lvec, lnrm, lrd
     for the same decision and projection (:func:`_outside_run`).  RGB runs
     are gathered contiguously (:func:`_run_flat`).
     """
-    ho, wo, cout = out.shape
-    hs, ws, cin = stack.shape[1], stack.shape[2], stack.shape[3]
+    wo, cout = out.shape[1], out.shape[2]
+    cin = stack.shape[3]
     fused = step == 1 and cin == 3 and cout == 3  # held runs are contiguous: _run_flat
     nl = kinds.shape[0]
     d2min = dmin * dmin
@@ -693,14 +691,8 @@ def _depth_kernel(pp, step, y0, y1, center, radius, dmin, kinds, lvec, lnrm, lrd
                     k = 0
                     while k < n and held[k]:
                         k += 1
-                    if fused:
-                        _run_flat(sflat, table, oflat, li, i0, i1, i2,
-                                  np.uint64(((i0 * hs + y) * ws + xo) * 3), np.uint64(((i1 * hs + y) * ws + xo) * 3),
-                                  np.uint64(((i2 * hs + y) * ws + xo) * 3), np.uint64((yo * wo + xo) * 3), cw3, 3 * k)
-                    else:
-                        for j in range(k):
-                            _gather_add(stack, table, out, inten, li, yo, xo + j, y, (xo + j) * step, i0, i1, i2,
-                                        cw[0, j], cw[1, j], cw[2, j], cin, cout)
+                    _gather_run(fused, stack, table, out, sflat, oflat, inten, li, yo, xo, y, step, i0, i1, i2, cw,
+                                cw3, k)
                     xo += k
                     if k == n:
                         chunk = min(2 * chunk, CHUNK)
@@ -723,15 +715,8 @@ def _depth_kernel(pp, step, y0, y1, center, radius, dmin, kinds, lvec, lnrm, lrd
                                              e2, lambertian, rd2, g0, g1, g2, li, planes, nbr, seed, tris, dirs, rel,
                                              cube_n, boundary, obuf, ok, oarg, path, cw, cw3)
                     if k > 0:
-                        if fused:
-                            _run_flat(sflat, table, oflat, li, ja, jb, ja,
-                                      np.uint64(((ja * hs + y) * ws + xo) * 3), np.uint64(((jb * hs + y) * ws + xo) * 3),
-                                      np.uint64(((ja * hs + y) * ws + xo) * 3), np.uint64((yo * wo + xo) * 3), cw3,
-                                      3 * k)
-                        else:
-                            for j in range(k):
-                                _gather_add(stack, table, out, inten, li, yo, xo + j, y, (xo + j) * step, ja, jb, ja,
-                                            cw[0, j], cw[1, j], cw[2, j], cin, cout)
+                        _gather_run(fused, stack, table, out, sflat, oflat, inten, li, yo, xo, y, step, ja, jb, ja,
+                                    cw, cw3, k)
                         for j in range(k):
                             flags[yo, xo + j] |= OUTSIDE
                         xo += k
