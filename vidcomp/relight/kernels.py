@@ -463,7 +463,7 @@ def _gather_run(fused, stack, table, out, sflat, oflat, inten, li, yo, xo, y, st
         for i in (i0, i1, i2):
             a = max(((i * hs + y + 1) * ws + xo) * cs - line, 0)
             for j in range(4):
-                _prefetch(sflat, np.uint64(a + j * line))
+                _prefetch(sflat, np.uint64(min(a + j * line, sflat.size - 1)))  # within the array
     if fused:
         _run_flat(sflat, table, oflat, li, i0, i1, i2,
                   np.uint64(((i0 * hs + y) * ws + xo) * 3), np.uint64(((i1 * hs + y) * ws + xo) * 3),
