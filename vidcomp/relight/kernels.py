@@ -456,18 +456,18 @@ def _gather_run(fused, stack, table, out, sflat, oflat, inten, li, yo, xo, y, st
     are half read.  Four lines (a line before the start to three after)
     start it; it follows from there.  (A near light at 1080p: 1.2x faster.)
     """
-    hs, ws, wo = stack.shape[1], stack.shape[2], out.shape[1]
+    hs, ws, cs, wo = stack.shape[1], stack.shape[2], stack.shape[3], out.shape[1]
+    # where the run starts in each image, flat
+    b0, b1, b2 = ((i0 * hs + y) * ws + xo) * cs, ((i1 * hs + y) * ws + xo) * cs, ((i2 * hs + y) * ws + xo) * cs
     if step == 1 and y + 1 < hs and k > 0:
-        cs = stack.shape[3]
         line = 64 // sflat.itemsize
-        for i in (i0, i1, i2):
-            a = max(((i * hs + y + 1) * ws + xo) * cs - line, 0)
+        for b in (b0, b1, b2):
+            a = max(b + ws * cs - line, 0)  # a line before the start, one row down
             for j in range(4):
                 _prefetch(sflat, np.uint64(min(a + j * line, sflat.size - 1)))  # within the array
     if fused:
-        _run_flat(sflat, table, oflat, li, i0, i1, i2,
-                  np.uint64(((i0 * hs + y) * ws + xo) * 3), np.uint64(((i1 * hs + y) * ws + xo) * 3),
-                  np.uint64(((i2 * hs + y) * ws + xo) * 3), np.uint64((yo * wo + xo) * 3), cw3, 3 * k)
+        _run_flat(sflat, table, oflat, li, i0, i1, i2, np.uint64(b0), np.uint64(b1), np.uint64(b2),
+                  np.uint64((yo * wo + xo) * 3), cw3, 3 * k)
     else:
         for j in range(k):
             _gather_add(stack, table, out, inten, li, yo, xo + j, y, (xo + j) * step, i0, i1, i2,
