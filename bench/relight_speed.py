@@ -33,12 +33,17 @@ def build(width, height, step):
     return ds
 
 
-def bench_lights(ds):
-    """The benchmarks' lights: one near point light (0.2 m from the centre) and three at 0.6 m."""
+def bench_lights(ds, radius=0.6):
+    """The benchmarks' lights: one near point light (0.2 m from the centre) and three at ``radius``.
+
+    At the default 0.6 m, the dataset's light-sphere radius, every ray from a
+    surface point through one of the three ends at the light itself: each
+    keeps one triangle over the whole image (the depth method's easy case).
+    """
     c = ds.center
     near1 = [PointLight(c + 0.2 * angles_to_dirs(12.3, 47.2), 1.0)]
-    three = [PointLight(c + 0.6 * d, 1.0) for d in angles_to_dirs(np.array([12.3, -33.1, 41.7]),
-                                                                   np.array([31.2, 22.4, 55.5]))]
+    three = [PointLight(c + radius * d, 1.0) for d in angles_to_dirs(np.array([12.3, -33.1, 41.7]),
+                                                                      np.array([31.2, 22.4, 55.5]))]
     return near1, three
 
 
@@ -77,30 +82,32 @@ def main():
         w, h = map(int, size.split("x"))
         ds = build(w, h, args.step)
         near1, lights3 = bench_lights(ds)
+        off3 = bench_lights(ds, radius=0.4)[1]
         _ = ds.points, ds.triangulation
         pts_src = ds.points_planar
         pts_dst = np.empty_like(pts_src)
-        for nl, lights in ((1, lights3[:1]), (3, lights3)):
-            for method in ("nearest", "barycentric", "depth"):
-                ls = near1 if (method == "depth" and nl == 1) else lights
-                la = _light_arrays(ds, expand_lights(ds, ls), 3)
-                n_img = len(_fixed(ds, la, method)[0]) if method != "depth" else 3 * nl
-                src = np.ascontiguousarray(ds.images[:max(1, min(n_img, len(ds.images)))])
-                dst = np.empty_like(src)
-                out_src = np.empty((h, w, 3), np.float32)
-                out_dst = np.empty_like(out_src)
+        rows = [(str(nl), method, near1 if (method == "depth" and nl == 1) else lights)
+                for nl, lights in ((1, lights3[:1]), (3, lights3)) for method in ("nearest", "barycentric", "depth")]
+        rows.append(("3 at 0.4 m", "depth", off3))  # off the light sphere: rays change triangle along rows
+        for nl, method, ls in rows:
+            la = _light_arrays(ds, expand_lights(ds, ls), 3)
+            n_img = len(_fixed(ds, la, method)[0]) if method != "depth" else 3 * len(ls)
+            src = np.ascontiguousarray(ds.images[:max(1, min(n_img, len(ds.images)))])
+            dst = np.empty_like(src)
+            out_src = np.empty((h, w, 3), np.float32)
+            out_dst = np.empty_like(out_src)
 
-                def copy():
-                    np.copyto(dst, src)
-                    np.copyto(out_dst, out_src)
-                t_copy, _ = timeit(copy)
-                t_roof = t_copy / 2  # a copy reads and writes every byte
-                # the depth method also reads each pixel's surface point (float32 x 3, once per image)
-                t_pts = timeit(lambda: np.copyto(pts_dst, pts_src))[0] / 2 if method == "depth" else 0.0
-                t, spread = timeit(lambda: relight(ds, ls, method=method))
-                print(f"| {w}x{h} | {nl} | {method} | {1e3 * t:.2f} +- {1e3 * spread:.2f} | {1 / t:.1f} | "
-                      f"{1e3 * t_copy:.2f} | {t / t_copy:.2f} | {1e3 * t_roof:.2f} | {t / t_roof:.2f} | "
-                      f"{t / (t_roof + t_pts):.2f} |", flush=True)
+            def copy():
+                np.copyto(dst, src)
+                np.copyto(out_dst, out_src)
+            t_copy, _ = timeit(copy)
+            t_roof = t_copy / 2  # a copy reads and writes every byte
+            # the depth method also reads each pixel's surface point (float32 x 3, once per image)
+            t_pts = timeit(lambda: np.copyto(pts_dst, pts_src))[0] / 2 if method == "depth" else 0.0
+            t, spread = timeit(lambda: relight(ds, ls, method=method))
+            print(f"| {w}x{h} | {nl} | {method} | {1e3 * t:.2f} +- {1e3 * spread:.2f} | {1 / t:.1f} | "
+                  f"{1e3 * t_copy:.2f} | {t / t_copy:.2f} | {1e3 * t_roof:.2f} | {t / t_roof:.2f} | "
+                  f"{t / (t_roof + t_pts):.2f} |", flush=True)
         t_np, _ = timeit(lambda: numpy_depth(ds, near1[0]), repeat=3)
         t_d, _ = timeit(lambda: relight(ds, near1, method="depth"))
         a = numpy_depth(ds, near1[0])
