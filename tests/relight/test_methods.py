@@ -326,3 +326,33 @@ def test_outside_runs_give_the_per_pixel_picture(phong10, rgb):
         sure = np.sum(m * m, 1) < tri.boundary[3][_cell_index_many(q, tri.cube_n)]
         kinds += np.sum(out_px & sure), np.sum(out_px & ~sure)
     assert np.all(kinds > 500)  # both kinds of outside ray are there in numbers
+
+
+def test_depth_picture_does_not_depend_on_the_row_bands(phong10, phong_scene, monkeypatch):
+    """The kernel relights bands of rows, a band's rows in order, and sizes each held triangle's chunk from
+    where its run ended in the row above: only how many pixels are tested at once, never which triangle or
+    weights a pixel gets.  One-row bands (no guesses), odd bands in a scattered order and the default must
+    give the same picture, every row written once (to rounding: how far an outside run reaches depends on the
+    chunk, and a pixel the run does not reach is projected by the scalar path, equal to a few ulps)."""
+    from vidcomp.relight import kernels
+    from vidcomp.relight.methods import MIN_DISTANCE_FRACTION, _light_arrays, expand_lights
+    lights = [PointLight(phong_scene.center + 0.3 * phong_scene.light_radius * angles_to_dirs(12.0, 40.0), 1.0),
+              PointLight(phong10.center + [0.05, -0.1, 0.15], 1.0)]  # a near light and one behind the surface
+    la = _light_arrays(phong10, expand_lights(phong10, lights), 3)
+    tri = phong10.triangulation
+
+    def run():
+        return kernels.depth_relight(phong10.images, phong10.points, tri, la, dmin=MIN_DISTANCE_FRACTION * tri.radius)
+    ref, fref = run()
+    for order in ((1, 1), (7, 5), (phong10.height, 1)):  # 18 bands of 7 rows, stride 5: prime to 18
+        monkeypatch.setattr(kernels, "_band_order", lambda rows, order=order: order)
+        out, fl = run()
+        assert np.allclose(out, ref, rtol=EXACT_REL, atol=EXACT_REL * ref.max()) and np.array_equal(fl, fref), order
+
+
+def test_band_order_visits_every_band_once():
+    from vidcomp.relight.kernels import _band_order
+    for rows in range(1, 400):
+        band_rows, stride = _band_order(rows)
+        n = -(-rows // band_rows)
+        assert 1 <= band_rows <= 32 and sorted(i * stride % n for i in range(n)) == list(range(n)), rows
