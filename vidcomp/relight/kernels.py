@@ -406,11 +406,12 @@ def _pixel_light(valid, m0, m1, m2, li, kinds, lvec, lnrm, lrd, fb_idx, fb_w, ra
 
 
 # pixels tested at once against the held triangle (one vectorised loop): the chunk
-# doubles while the triangle holds all of it and falls back after a break, so short
-# runs (small images, many lights' edges) waste little
+# doubles while the triangle holds all of it; a newly held triangle's first chunk
+# reaches to where its run ended in the row above (_chunk_for), else CHUNK_MIN, so
+# short runs (small images, a near light's many edges) waste little
 CHUNK_MIN, CHUNK = 16, 64
 CHUNK_MARGIN = 2  # pixels a run may reach beyond where the row above's ended
-ALL_HELD = np.uint64(0x0101010101010101)
+ALL_HELD = np.uint64(0x0101010101010101)  # eight held flags (bytes of 1) read as one word
 OUTSIDE_STEPS = 16  # the longest walk from a seed to the boundary an outside run repeats
 
 
