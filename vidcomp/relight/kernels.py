@@ -463,7 +463,7 @@ def _gather_run(fused, stack, table, out, sflat, oflat, inten, li, yo, xo, y, st
 
     The run's start in the row below is prefetched from the same three
     images: the next row's rays mostly meet the same triangles over nearly
-    the same pixels, but a near light changes triangle every ~20 pixels, and
+    the same pixels, but a near light changes triangle every ~28 pixels (median), and
     so many short runs, each in three images' separate pages, are too short
     for the hardware's stream prefetcher to pick up on its own until they
     are half read.  Four lines (a line before the start to three after)
@@ -670,7 +670,6 @@ def _depth_kernel(pp, step, y0, y1, center, radius, dmin, kinds, lvec, lnrm, lrd
         for yo in range(y0 + band * band_rows, min(y1, y0 + (band + 1) * band_rows)):
             y = yo * step
             flags[yo, :] = 0
-            tprev[:] = -1
             for li in range(nl):
                 pf = 1.0 if kinds[li] == 0 else 0.0  # point light: d = L - m; directional: d = u, |d| = 1
                 lambertian = lnrm[li, 0] != 0.0 or lnrm[li, 1] != 0.0 or lnrm[li, 2] != 0.0
