@@ -307,6 +307,7 @@ def test_outside_runs_give_the_per_pixel_picture(phong10, rgb):
               DirectionalLight(angles_to_dirs(30.0, 75.0), 1.0)]
     m = ds.points.reshape(-1, 3).astype(np.float64) - tri.center
     kinds = np.zeros(2, np.int64)
+    crossings = 0
     for light in lights:
         la = _light_arrays(ds, expand_lights(ds, [light]), 3)
         out, flags = depth_relight(ds.images, ds.points, tri, la, dmin=MIN_DISTANCE_FRACTION * tri.radius)
@@ -323,9 +324,17 @@ def test_outside_runs_give_the_per_pixel_picture(phong10, rgb):
             u = np.broadcast_to(la["vec"][0], m.shape)
         b = np.sum(m * u, 1)
         q = m + (-b + np.sqrt(np.maximum(b * b - np.sum(m * m, 1) + tri.radius ** 2, 0)))[:, None] * u
-        sure = np.sum(m * m, 1) < tri.boundary[3][_cell_index_many(q, tri.cube_n)]
+        cells = _cell_index_many(q, tri.cube_n)
+        sure = np.sum(m * m, 1) < tri.boundary[3][cells]
         kinds += np.sum(out_px & sure), np.sum(out_px & ~sure)
+        # a run goes on into the next cube-map cell while the nearest edge stays the same: such neighbours
+        # must be there, or the test would not see that part of the run
+        o = (flags & OUTSIDE != 0)[:, :-1] & (flags & OUTSIDE != 0)[:, 1:]
+        same_edge = np.all((idx[0, :, :-1] == idx[0, :, 1:]) & ((w[0, :, :-1] == 0) == (w[0, :, 1:] == 0)), -1)
+        crossing = cells.reshape(ds.height, ds.width)[:, :-1] != cells.reshape(ds.height, ds.width)[:, 1:]
+        crossings += np.sum(o & same_edge & crossing)
     assert np.all(kinds > 500)  # both kinds of outside ray are there in numbers
+    assert crossings > 50
 
 
 def test_depth_picture_does_not_depend_on_the_row_bands(phong10, phong_scene, monkeypatch):

@@ -26,7 +26,7 @@ from numba.core import cgutils
 from numba.cpython.unsafe.numbers import trailing_zeros
 from numba.extending import intrinsic, overload
 
-from .triangulation import OUTSIDE, _cell_index, _project_edge, _weakest, locate_ray
+from .triangulation import OUTSIDE, _cell_index, _weakest, locate_ray
 
 __all__ = ["F16_TABLE", "superpose", "superpose_sub", "depth_relight", "NO_DEPTH", "CLAMPED", "MISSED", "OUTSIDE"]
 
@@ -487,6 +487,53 @@ def _gather_run(fused, stack, table, out, sflat, oflat, inten, li, yo, xo, y, st
                         cw[0, j], cw[1, j], cw[2, j], stack.shape[3], out.shape[2])
 
 
+@nb.njit(inline="always", error_model="numpy", fastmath=FASTMATH)
+def _outside_cell(s0, s1, cell, li, planes, nbr, seed, cm2, path, obuf, ok):
+    """Whether pixels ``s0:s1`` of an outside run (their sphere points in cube-map ``cell``) leave the region
+    as :func:`locate_ray` decides there; clears ``ok`` of those that do not.  False when pixel ``s0`` itself
+    cannot be shown to: then none of them is taken.
+
+    Either the cell is surely outside for pixel ``s0`` (``cm2``), and then for each pixel that it is too, or
+    pixel ``s0``'s walk from the cell's seed ends at the boundary, and then each pixel whose walk takes the
+    same steps, tested step by step with :func:`ray_planes` as the fast walk tests.
+    """
+    bound = cm2[cell]
+    if obuf[9, s0] < bound:
+        for k in range(s0, s1):
+            ok[k] = ok[k] & (obuf[9, k] < bound)
+        return True
+    t = seed[cell]
+    steps = 0
+    m0, m1, m2, dd = obuf[0, s0], obuf[1, s0], obuf[2, s0], obuf[8, s0]
+    while t >= 0:
+        if steps == path.shape[0]:
+            return False
+        kk, w0, w1, w2 = _ray_test(planes, li, t, m0, m1, m2)
+        sw = w0 + w1 + w2
+        if kk <= 0.0 or sw <= 0.0 or sw * sw <= 1e-18 * dd:
+            return False
+        tol = -1e-12 * (abs(w0) + abs(w1) + abs(w2))
+        if w0 >= tol and w1 >= tol and w2 >= tol:
+            return False  # it meets a facet
+        slot = _weakest(w0, w1, w2)
+        path[steps, 0], path[steps, 1] = t, slot
+        steps += 1
+        t = nbr[t, slot]
+    for i in range(steps):
+        t, slot = path[i, 0], path[i, 1]
+        for k in range(s0, s1):
+            ku = np.uint64(k)
+            kk, w0, w1, w2 = _ray_test(planes, li, t, obuf[0, ku], obuf[1, ku], obuf[2, ku])
+            sw = w0 + w1 + w2
+            tol = -1e-12 * (abs(w0) + abs(w1) + abs(w2))
+            one = (w1 < w0) & (w1 <= w2)  # _weakest, as selects
+            two = (w2 < w0) & (w2 < w1)
+            same = one if slot == 1 else (two if slot == 2 else ~(one | two))
+            ws = w1 if slot == 1 else (w2 if slot == 2 else w0)
+            ok[ku] = ok[ku] & (kk > 0.0) & (sw > 0.0) & (sw * sw > 1e-18 * obuf[8, ku]) & same & (ws < tol)
+    return True
+
+
 @nb.njit(cache=True, error_model="numpy", fastmath=FASTMATH)
 def _outside_run(pp, y, xo, n, step, c0, c1, c2, radius, d2min, pf, l0, l1, l2, e0, e1, e2, lambertian, rd2,
                  g0, g1, g2, li, planes, nbr, seed, tris, dirs, rel, cube_n, boundary, obuf, ok, oarg, path, cw, cw3):
@@ -494,14 +541,16 @@ def _outside_run(pp, y, xo, n, step, c0, c1, c2, radius, d2min, pf, l0, l1, l2, 
 
     The vectorised form of what :func:`locate_ray` and :func:`_project_nearest`
     decide for such pixels, for the runs of them a near light behind the
-    sampled directions sends along rows.  A pixel belongs to the run when its
-    sphere point lies in the first pixel's cube-map cell and either (as the
-    first pixel) the cell is surely outside for it (``boundary[3]``), or its
-    walk from the cell's seed takes the first pixel's steps to the boundary
-    (tested step by step with :func:`ray_planes`, as the fast walk tests),
-    and the same candidate edge is nearest (compared by the signed square of
-    the cosine: the order of the scalar path's cosine, without its square
-    root).  For the run, ``cw`` and ``cw3`` get the weights of the edge's two
+    sampled directions sends along rows.  The run's pixels are taken cube-map
+    cell by cell, as their sphere points fall (:func:`_outside_cell`): a
+    pixel belongs to the run when its cell is surely outside for it, or its
+    walk from the cell's seed takes the steps to the boundary that the
+    cell's first pixel takes, and its nearest candidate edge in that cell is
+    the run's first pixel's (compared by the signed square of the cosine:
+    the order of the scalar path's cosine, without its square root).  A
+    near light's outside pixels lie in row segments of ~1,200 pixels that
+    cross a cell every ~30 pixels, so the run goes on across cells rather
+    than end at each.  For the run, ``cw`` and ``cw3`` get the weights of the edge's two
     ends (corners 0 and 1; corner 2's weight is 0), as the held path writes
     them.  Returns ``(run length, end a, end b)``; 0 when the first pixel is
     not such a pixel.
@@ -534,80 +583,81 @@ def _outside_run(pp, y, xo, n, step, c0, c1, c2, radius, d2min, pf, l0, l1, l2, 
         obuf[6, ku], obuf[7, ku], obuf[8, ku], obuf[9, ku] = sc, -2.0, dd, mm
     if not ok[0]:
         return 0, 0, 0
-    cell = _cell_index(obuf[3, 0], obuf[4, 0], obuf[5, 0], cube_n)
     for k in range(1, n):
-        if not ok[k] or _cell_index(obuf[3, k], obuf[4, k], obuf[5, k], cube_n) != cell:
+        if not ok[k]:
             n = k
             break
-    bound = cm2[cell]
-    if obuf[9, 0] < bound:
-        for k in range(n):
-            ok[k] = obuf[9, k] < bound
-    else:
-        # the first pixel's walk from the seed, as locate_ray walks it; it must end at the boundary
-        t = seed[cell]
-        steps = 0
-        m0, m1, m2, dd = obuf[0, 0], obuf[1, 0], obuf[2, 0], obuf[8, 0]
-        while t >= 0:
-            if steps == path.shape[0]:
-                return 0, 0, 0
-            kk, w0, w1, w2 = _ray_test(planes, li, t, m0, m1, m2)
-            sw = w0 + w1 + w2
-            if kk <= 0.0 or sw <= 0.0 or sw * sw <= 1e-18 * dd:
-                return 0, 0, 0
-            tol = -1e-12 * (abs(w0) + abs(w1) + abs(w2))
-            if w0 >= tol and w1 >= tol and w2 >= tol:
-                return 0, 0, 0  # it meets a facet
-            slot = _weakest(w0, w1, w2)
-            path[steps, 0], path[steps, 1] = t, slot
-            steps += 1
-            t = nbr[t, slot]
-        for i in range(steps):
-            t, slot = path[i, 0], path[i, 1]
-            for k in range(n):
+    cells = oarg[1]
+    for k in range(n):
+        ku = np.uint64(k)
+        cells[ku] = _cell_index(obuf[3, ku], obuf[4, ku], obuf[5, ku], cube_n)
+    edges = oarg[0]
+    # the run may cross cube-map cells: each cell's pixels are tested as locate_ray tests them there
+    # (that cell's bound or its seed's walk, its candidate edges), and the run holds while every pixel's
+    # nearest edge is the first pixel's
+    edge = -1
+    s0 = 0
+    while s0 < n:
+        cell = cells[s0]
+        s1 = s0 + 1
+        while s1 < n and cells[s1] == cell:
+            s1 += 1
+        if cstart[cell + 1] == cstart[cell] or not _outside_cell(s0, s1, cell, li, planes, nbr, seed, cm2, path,
+                                                                  obuf, ok):
+            n = s0  # (a cell without candidate edges: the scalar path projects onto its walk's last edge)
+            break
+        best = obuf[7]
+        for j in range(cstart[cell], cstart[cell + 1]):
+            e = cedge[j]
+            a0, a1, a2 = frame[e, 0, 0], frame[e, 0, 1], frame[e, 0, 2]
+            b0, b1, b2 = frame[e, 1, 0], frame[e, 1, 1], frame[e, 1, 2]
+            n0, n1, n2 = frame[e, 2, 0], frame[e, 2, 1], frame[e, 2, 2]
+            f0, f1, f2 = frame[e, 3, 0], frame[e, 3, 1], frame[e, 3, 2]
+            h0, h1, h2 = frame[e, 4, 0], frame[e, 4, 1], frame[e, 4, 2]
+            for k in range(s0, s1):
                 ku = np.uint64(k)
-                kk, w0, w1, w2 = _ray_test(planes, li, t, obuf[0, ku], obuf[1, ku], obuf[2, ku])
-                sw = w0 + w1 + w2
-                tol = -1e-12 * (abs(w0) + abs(w1) + abs(w2))
-                one = (w1 < w0) & (w1 <= w2)  # _weakest, as selects
-                two = (w2 < w0) & (w2 < w1)
-                same = one if slot == 1 else (two if slot == 2 else ~(one | two))
-                ws = w1 if slot == 1 else (w2 if slot == 2 else w0)
-                ok[ku] = ok[ku] & (kk > 0.0) & (sw > 0.0) & (sw * sw > 1e-18 * obuf[8, ku]) & same & (ws < tol)
-    best = obuf[7]
-    for j in range(cstart[cell], cstart[cell + 1]):
-        e = cedge[j]
-        a0, a1, a2 = frame[e, 0, 0], frame[e, 0, 1], frame[e, 0, 2]
-        b0, b1, b2 = frame[e, 1, 0], frame[e, 1, 1], frame[e, 1, 2]
-        n0, n1, n2 = frame[e, 2, 0], frame[e, 2, 1], frame[e, 2, 2]
-        f0, f1, f2 = frame[e, 3, 0], frame[e, 3, 1], frame[e, 3, 2]
-        h0, h1, h2 = frame[e, 4, 0], frame[e, 4, 1], frame[e, 4, 2]
-        for k in range(n):
-            ku = np.uint64(k)
-            v0, v1, v2 = obuf[3, ku], obuf[4, ku], obuf[5, ku]
-            cn = v0 * n0 + v1 * n1 + v2 * n2
-            ca = v0 * a0 + v1 * a1 + v2 * a2
-            cb = v0 * b0 + v1 * b1 + v2 * b2
-            ce = ca if ca > cb else cb
-            wedge = (v0 * f0 + v1 * f1 + v2 * f2 >= 0.0) & (v0 * h0 + v1 * h1 + v2 * h2 >= 0.0)
-            score = (1.0 - cn * cn) if wedge else ce * abs(ce)
-            better = score > best[ku]
-            best[ku] = score if better else best[ku]
-            oarg[ku] = np.int32(j) if better else oarg[ku]
-    j0 = oarg[0]
-    k = 1
-    while k < n and ok[k] and oarg[k] == j0:
-        k += 1
-    e = cedge[j0]
-    t, slot = bnd[e, 0], bnd[e, 1]
+                v0, v1, v2 = obuf[3, ku], obuf[4, ku], obuf[5, ku]
+                cn = v0 * n0 + v1 * n1 + v2 * n2
+                ca = v0 * a0 + v1 * a1 + v2 * a2
+                cb = v0 * b0 + v1 * b1 + v2 * b2
+                ce = ca if ca > cb else cb
+                wedge = (v0 * f0 + v1 * f1 + v2 * f2 >= 0.0) & (v0 * h0 + v1 * h1 + v2 * h2 >= 0.0)
+                score = (1.0 - cn * cn) if wedge else ce * abs(ce)
+                better = score > best[ku]
+                best[ku] = score if better else best[ku]
+                edges[ku] = np.int32(e) if better else edges[ku]
+        if edge < 0:
+            edge = edges[0]
+        k = s0
+        while k < s1 and ok[k] and edges[k] == edge:
+            k += 1
+        if k < s1:
+            n = k
+            break
+        s0 = s1
+    if n == 0:
+        return 0, 0, 0
+    k = n
+    t, slot = bnd[edge, 0], bnd[edge, 1]
     ia, ib = tris[t, (slot + 1) % 3], tris[t, (slot + 2) % 3]
     a0, a1, a2 = dirs[ia, 0], dirs[ia, 1], dirs[ia, 2]
     b0, b1, b2 = dirs[ib, 0], dirs[ib, 1], dirs[ib, 2]
     ra0, ra1, ra2 = rel[ia, 0], rel[ia, 1], rel[ia, 2]
     rb0, rb1, rb2 = rel[ib, 0], rel[ib, 1], rel[ib, 2]
+    # _project_edge onto the arc a-b, as selects (so the loop vectorises)
+    aa, bb, ab = a0 * a0 + a1 * a1 + a2 * a2, b0 * b0 + b1 * b1 + b2 * b2, a0 * b0 + a1 * b1 + a2 * b2
+    det = aa * bb - ab * ab
+    flat = det <= 1e-300
+    ra, rb = math.sqrt(aa), math.sqrt(bb)
     for kk in range(k):
         ku = np.uint64(kk)
-        wa, wb = _project_edge(obuf[3, ku], obuf[4, ku], obuf[5, ku], a0, a1, a2, b0, b1, b2)
+        v0, v1, v2 = obuf[3, ku], obuf[4, ku], obuf[5, ku]
+        qa, qb = v0 * a0 + v1 * a1 + v2 * a2, v0 * b0 + v1 * b1 + v2 * b2
+        sa, sb = (qa * bb - qb * ab) / det, (qb * aa - qa * ab) / det
+        end = (sa < 0.0) | (sb < 0.0)  # the nearest point is an end of the arc
+        at_a = flat | (end & (qa / ra >= qb / rb))
+        wa = 1.0 if at_a else (0.0 if end else sa)
+        wb = 0.0 if at_a else (1.0 if end else sb)
         m0, m1, m2 = obuf[0, ku], obuf[1, ku], obuf[2, ku]
         sc = obuf[6, ku] / (wa + wb)
         p0, p1, p2 = ra0 - m0, ra1 - m1, ra2 - m2
@@ -615,6 +665,9 @@ def _outside_run(pp, y, xo, n, step, c0, c1, c2, radius, d2min, pf, l0, l1, l2, 
         p0, p1, p2 = rb0 - m0, rb1 - m1, rb2 - m2
         vb = np.float32(wb * sc * (p0 * p0 + p1 * p1 + p2 * p2))
         cw[0, ku], cw[1, ku], cw[2, ku] = va, vb, np.float32(0.0)
+    for kk in range(k):  # (a loop of its own, in float32: one with the float64 work above does not vectorise)
+        ku = np.uint64(kk)
+        va, vb = cw[0, ku], cw[1, ku]
         k3 = np.uint64(3) * ku
         cw3[0, k3], cw3[0, k3 + np.uint64(1)], cw3[0, k3 + np.uint64(2)] = va * g0, va * g1, va * g2
         cw3[1, k3], cw3[1, k3 + np.uint64(1)], cw3[1, k3 + np.uint64(2)] = vb * g0, vb * g1, vb * g2
@@ -661,7 +714,7 @@ def _depth_kernel(pp, step, y0, y1, center, radius, dmin, kinds, lvec, lnrm, lrd
         obuf = np.empty((10, CHUNK))
         path = np.empty((OUTSIDE_STEPS, 2), np.int64)
         ok = np.empty(CHUNK, np.bool_)
-        oarg = np.empty(CHUNK, np.int32)
+        oarg = np.empty((2, CHUNK), np.int32)  # per pixel: nearest candidate edge, cube-map cell
         zero, one = np.float32(0.0), np.float32(1.0)
         c0f, c1f, c2f = np.float32(c0), np.float32(c1), np.float32(c2)
         d2minf = np.float32(d2min)
