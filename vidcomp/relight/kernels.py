@@ -457,6 +457,19 @@ def _run_flat(sflat, table, oflat, li, i0, i1, i2, b0, b1, b2, ob, cw3, n):
 
 
 @nb.njit(inline="always")
+def _fill_cw3(cw, cw3, g0, g1, g2, k):
+    """Each value's weight for :func:`_run_flat` over ``k`` pixels: the pixel's weight (``cw``) times its
+    channel's intensity.  Filled for the pixels a run takes only, once it is known how many."""
+    for j in range(k):
+        ju = np.uint64(j)
+        v0, v1, v2 = cw[0, ju], cw[1, ju], cw[2, ju]
+        j3 = np.uint64(3) * ju
+        cw3[0, j3], cw3[0, j3 + np.uint64(1)], cw3[0, j3 + np.uint64(2)] = v0 * g0, v0 * g1, v0 * g2
+        cw3[1, j3], cw3[1, j3 + np.uint64(1)], cw3[1, j3 + np.uint64(2)] = v1 * g0, v1 * g1, v1 * g2
+        cw3[2, j3], cw3[2, j3 + np.uint64(1)], cw3[2, j3 + np.uint64(2)] = v2 * g0, v2 * g1, v2 * g2
+
+
+@nb.njit(inline="always")
 def _gather_run(fused, stack, table, out, sflat, oflat, inten, li, yo, xo, y, step, i0, i1, i2, cw, cw3, k):
     """Light ``li``'s share over ``k`` pixels from ``xo`` on that share their corners: one flat loop over
     the contiguous pixel x channel values where it can (:func:`_run_flat`), else pixel by pixel.
@@ -665,13 +678,7 @@ def _outside_run(pp, y, xo, n, step, c0, c1, c2, radius, d2min, pf, l0, l1, l2, 
         p0, p1, p2 = rb0 - m0, rb1 - m1, rb2 - m2
         vb = np.float32(wb * sc * (p0 * p0 + p1 * p1 + p2 * p2))
         cw[0, ku], cw[1, ku], cw[2, ku] = va, vb, np.float32(0.0)
-    for kk in range(k):  # (a loop of its own, in float32: one with the float64 work above does not vectorise)
-        ku = np.uint64(kk)
-        va, vb = cw[0, ku], cw[1, ku]
-        k3 = np.uint64(3) * ku
-        cw3[0, k3], cw3[0, k3 + np.uint64(1)], cw3[0, k3 + np.uint64(2)] = va * g0, va * g1, va * g2
-        cw3[1, k3], cw3[1, k3 + np.uint64(1)], cw3[1, k3 + np.uint64(2)] = vb * g0, vb * g1, vb * g2
-        cw3[2, k3], cw3[2, k3 + np.uint64(1)], cw3[2, k3 + np.uint64(2)] = 0.0, 0.0, 0.0
+    _fill_cw3(cw, cw3, g0, g1, g2, k)  # (a loop of its own: one with the float64 work above does not vectorise)
     return k, ia, ib
 
 
@@ -782,18 +789,6 @@ def _depth_kernel(pp, step, y0, y1, center, radius, dmin, kinds, lvec, lnrm, lrd
                             cw[0, ku] = v0
                             cw[1, ku] = v1
                             cw[2, ku] = v2
-                            # each value's weight for _run_flat: the pixel's times its channel's intensity (both
-                            # are written: a branch here would keep the loop from vectorising)
-                            k3 = np.uint64(3) * ku
-                            cw3[0, k3] = v0 * g0
-                            cw3[0, k3 + np.uint64(1)] = v0 * g1
-                            cw3[0, k3 + np.uint64(2)] = v0 * g2
-                            cw3[1, k3] = v1 * g0
-                            cw3[1, k3 + np.uint64(1)] = v1 * g1
-                            cw3[1, k3 + np.uint64(2)] = v1 * g2
-                            cw3[2, k3] = v2 * g0
-                            cw3[2, k3 + np.uint64(1)] = v2 * g1
-                            cw3[2, k3 + np.uint64(2)] = v2 * g2
                         k = 0  # the first pixel not held: eight flags at a time
                         while k < n:
                             word = held64[k // 8]
@@ -802,6 +797,8 @@ def _depth_kernel(pp, step, y0, y1, center, radius, dmin, kinds, lvec, lnrm, lrd
                                 break
                             k += 8
                         k = min(k, n)
+                        if fused:
+                            _fill_cw3(cw, cw3, g0, g1, g2, k)
                         _gather_run(fused, stack, table, out, sflat, oflat, inten, li, yo, xo, y, step, i0, i1, i2, cw,
                                     cw3, k)
                         xo += k
