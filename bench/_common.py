@@ -21,6 +21,26 @@ def timeit(fn, *, repeat=7, warmup=1):
     return statistics.median(ts), (max(ts) - min(ts)) / 2
 
 
+def interleaved(fns, *, repeat=9, warmup=1):
+    """Time several callables in turns (a, b, c, a, b, c, ...): per callable, an array of ``repeat`` times.
+
+    A ratio of two of them taken rep by rep, then its median, compares times
+    measured moments apart; medians taken apart would compare different states
+    of a noisy machine (its copy bandwidth moves by up to 1.5x within minutes).
+    """
+    for _ in range(warmup):
+        for fn in fns:
+            fn()
+    ts = [[] for _ in fns]
+    for _ in range(repeat):
+        for fn, t_fn in zip(fns, ts):
+            t = time.perf_counter()
+            fn()
+            t_fn.append(time.perf_counter() - t)
+    import numpy as np
+    return [np.array(t) for t in ts]
+
+
 def machine():
     import numba
     import numpy

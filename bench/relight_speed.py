@@ -5,7 +5,11 @@ Every figure is also printed as ratios to baselines measured in the same run:
 images it reads plus the float32 output it writes), and "x roofline", those
 bytes over the copy's bandwidth counted as STREAM counts it (bytes read plus
 bytes written), which is half the copy's time: a method that touches each
-byte once, at the copy's bandwidth, is at 1.0x roofline.  (Sessions 1 and 2
+byte once, at the copy's bandwidth, is at 1.0x roofline.  The copies and
+the method are timed in turns, and each ratio is the median of the ratios
+rep by rep (``_common.interleaved``): this machine's bandwidth moves by up to
+1.5x within minutes, and baselines timed apart from the method moved the
+ratios with it (session 7; sessions 1 to 7 timed them apart).  (Sessions 1 and 2
 printed the first ratio under the name of the second.)  The depth method is
 also compared with a straightforward numpy implementation (vectorised, fancy
 indexing).  The last column counts, for the depth method, the surface
@@ -19,7 +23,7 @@ as sessions 1 to 4 printed it.
 import argparse
 
 import numpy as np
-from _common import machine, timeit
+from _common import interleaved, machine, timeit
 
 from vidcomp import PointLight, relight
 from vidcomp.relight.methods import _fixed, _light_arrays, expand_lights
@@ -100,14 +104,24 @@ def main():
             def copy():
                 np.copyto(dst, src)
                 np.copyto(out_dst, out_src)
-            t_copy, _ = timeit(copy)
-            t_roof = t_copy / 2  # a copy reads and writes every byte
-            # the depth method also reads each pixel's surface point (float32 x 3, once per image)
-            t_pts = timeit(lambda: np.copyto(pts_dst, pts_src))[0] / 2 if method == "depth" else 0.0
-            t, spread = timeit(lambda: relight(ds, ls, method=method))
-            print(f"| {w}x{h} | {nl} | {method} | {1e3 * t:.2f} +- {1e3 * spread:.2f} | {1 / t:.1f} | "
-                  f"{1e3 * t_copy:.2f} | {t / t_copy:.2f} | {1e3 * t_roof:.2f} | {t / t_roof:.2f} | "
-                  f"{t / (t_roof + t_pts):.2f} |", flush=True)
+
+            def copy_pts():  # the depth method also reads each pixel's surface point (float32 x 3, once per image)
+                np.copyto(pts_dst, pts_src)
+
+            def run():
+                relight(ds, ls, method=method)
+            if method == "depth":
+                t_copy, t_pts, t = interleaved([copy, copy_pts, run])
+            else:
+                t_copy, t = interleaved([copy, run])
+                t_pts = np.zeros_like(t)
+            # a copy reads and writes every byte: the roofline is half its time; ratios are taken rep by rep
+            x_copy, x_roof, x_pts = np.median(t / t_copy), np.median(t / (t_copy / 2)), \
+                np.median(t / ((t_copy + t_pts) / 2))
+            med, spread = np.median(t), (t.max() - t.min()) / 2
+            print(f"| {w}x{h} | {nl} | {method} | {1e3 * med:.2f} +- {1e3 * spread:.2f} | {1 / med:.1f} | "
+                  f"{1e3 * np.median(t_copy):.2f} | {x_copy:.2f} | {1e3 * np.median(t_copy) / 2:.2f} | {x_roof:.2f} | "
+                  f"{x_pts:.2f} |", flush=True)
         t_np, _ = timeit(lambda: numpy_depth(ds, near1[0]), repeat=3)
         t_d, _ = timeit(lambda: relight(ds, near1, method="depth"))
         a = numpy_depth(ds, near1[0])
