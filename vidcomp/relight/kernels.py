@@ -657,7 +657,7 @@ def _outside_run(pp, y, xo, n, step, c0, c1, c2, radius, d2min, pf, l0, l1, l2, 
     b0, b1, b2 = dirs[ib, 0], dirs[ib, 1], dirs[ib, 2]
     ra0, ra1, ra2 = rel[ia, 0], rel[ia, 1], rel[ia, 2]
     rb0, rb1, rb2 = rel[ib, 0], rel[ib, 1], rel[ib, 2]
-    # _project_edge onto the arc a-b, as selects (so the loop vectorises)
+    # _project_edge onto the arc a-b, as selects (so the loop vectorises: LLVM's remarks say it does)
     aa, bb, ab = a0 * a0 + a1 * a1 + a2 * a2, b0 * b0 + b1 * b1 + b2 * b2, a0 * b0 + a1 * b1 + a2 * b2
     det = aa * bb - ab * ab
     flat = det <= 1e-300

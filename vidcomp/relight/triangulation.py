@@ -368,19 +368,20 @@ def _boundary_tables(rel, dirs, tris, minv, nbr, offset, radius, n):
 
 @nb.njit(cache=True, inline="always")
 def _cell_index(x, y, z, n):
-    """Cube-map cell of direction (x, y, z) (any length): face, then an n x n grid on it.  Written with
-    selects, no branches, so that a loop over many directions vectorises."""
     ax, ay, az = abs(x), abs(y), abs(z)
-    onx = (ax >= ay) & (ax >= az)
-    ony = ~onx & (ay >= az)
-    face = (0 if x >= 0 else 1) if onx else ((2 if y >= 0 else 3) if ony else (4 if z >= 0 else 5))
-    m = ax if onx else (ay if ony else az)
-    a = y if onx else (z if ony else x)
-    b = z if onx else (x if ony else y)
-    ms = m if m > 0.0 else 1.0  # (a zero direction: cell 0)
-    i = min(max(int((a / ms + 1.0) * 0.5 * n), 0), n - 1)
-    j = min(max(int((b / ms + 1.0) * 0.5 * n), 0), n - 1)
-    return (face * n + i) * n + j if m > 0.0 else 0
+    if ax >= ay and ax >= az:
+        face, m, a, b = (0 if x >= 0 else 1), ax, y, z
+    elif ay >= az:
+        face, m, a, b = (2 if y >= 0 else 3), ay, z, x
+    else:
+        face, m, a, b = (4 if z >= 0 else 5), az, x, y
+    if m <= 0.0:
+        return 0
+    i = int((a / m + 1.0) * 0.5 * n)
+    j = int((b / m + 1.0) * 0.5 * n)
+    i = min(max(i, 0), n - 1)
+    j = min(max(j, 0), n - 1)
+    return (face * n + i) * n + j
 
 
 @nb.njit(cache=True)
