@@ -26,7 +26,7 @@ from numba.core import cgutils
 from numba.cpython.unsafe.numbers import trailing_zeros
 from numba.extending import intrinsic, overload
 
-from .triangulation import OUTSIDE, _cell_index, _weakest, locate_ray
+from .triangulation import OUTSIDE, _cell_index, _project_edge, _weakest, locate_ray
 
 __all__ = ["F16_TABLE", "superpose", "superpose_sub", "depth_relight", "NO_DEPTH", "CLAMPED", "MISSED", "OUTSIDE"]
 
@@ -657,20 +657,9 @@ def _outside_run(pp, y, xo, n, step, c0, c1, c2, radius, d2min, pf, l0, l1, l2, 
     b0, b1, b2 = dirs[ib, 0], dirs[ib, 1], dirs[ib, 2]
     ra0, ra1, ra2 = rel[ia, 0], rel[ia, 1], rel[ia, 2]
     rb0, rb1, rb2 = rel[ib, 0], rel[ib, 1], rel[ib, 2]
-    # _project_edge onto the arc a-b, as selects (so the loop vectorises: LLVM's remarks say it does)
-    aa, bb, ab = a0 * a0 + a1 * a1 + a2 * a2, b0 * b0 + b1 * b1 + b2 * b2, a0 * b0 + a1 * b1 + a2 * b2
-    det = aa * bb - ab * ab
-    flat = det <= 1e-300
-    ra, rb = math.sqrt(aa), math.sqrt(bb)
     for kk in range(k):
         ku = np.uint64(kk)
-        v0, v1, v2 = obuf[3, ku], obuf[4, ku], obuf[5, ku]
-        qa, qb = v0 * a0 + v1 * a1 + v2 * a2, v0 * b0 + v1 * b1 + v2 * b2
-        sa, sb = (qa * bb - qb * ab) / det, (qb * aa - qa * ab) / det
-        end = (sa < 0.0) | (sb < 0.0)  # the nearest point is an end of the arc
-        at_a = flat | (end & (qa / ra >= qb / rb))
-        wa = 1.0 if at_a else (0.0 if end else sa)
-        wb = 0.0 if at_a else (1.0 if end else sb)
+        wa, wb = _project_edge(obuf[3, ku], obuf[4, ku], obuf[5, ku], a0, a1, a2, b0, b1, b2)  # (vectorises)
         m0, m1, m2 = obuf[0, ku], obuf[1, ku], obuf[2, ku]
         sc = obuf[6, ku] / (wa + wb)
         p0, p1, p2 = ra0 - m0, ra1 - m1, ra2 - m2

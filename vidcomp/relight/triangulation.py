@@ -404,23 +404,24 @@ def _weakest(w0, w1, w2):
 
 @nb.njit(cache=True, inline="always")
 def _project_edge(q0, q1, q2, a0, a1, a2, b0, b1, b2):
-    """Closest point of the great-circle arc a-b to q: coefficients (s, t) of a and b."""
+    """Closest point of the great-circle arc a-b to q: coefficients (s, t) of a and b.
+
+    Written with selects, no branches, so that the outside runs' loop over
+    many q vectorises (the arc's terms are loop-invariant there and hoisted).
+    """
     aa = a0 * a0 + a1 * a1 + a2 * a2
     bb = b0 * b0 + b1 * b1 + b2 * b2
     ab = a0 * b0 + a1 * b1 + a2 * b2
     qa = q0 * a0 + q1 * a1 + q2 * a2
     qb = q0 * b0 + q1 * b1 + q2 * b2
     det = aa * bb - ab * ab
-    if det <= 1e-300:
-        return 1.0, 0.0
-    s = (qa * bb - qb * ab) / det
-    t = (qb * aa - qa * ab) / det
-    if s < 0.0 or t < 0.0:
-        # the nearest point is an end of the arc
-        if qa / math.sqrt(aa) >= qb / math.sqrt(bb):
-            return 1.0, 0.0
-        return 0.0, 1.0
-    return s, t
+    flat = det <= 1e-300  # a degenerate arc: its end a (no division by zero: det > 0 implies aa, bb > 0)
+    ds, ra, rb = (1.0, 1.0, 1.0) if flat else (det, math.sqrt(aa), math.sqrt(bb))
+    s = (qa * bb - qb * ab) / ds
+    t = (qb * aa - qa * ab) / ds
+    end = (s < 0.0) | (t < 0.0)  # the nearest point is an end of the arc
+    at_a = flat | (end & (qa / ra >= qb / rb))
+    return (1.0 if at_a else (0.0 if end else s)), (0.0 if at_a else (1.0 if end else t))
 
 
 @nb.njit(cache=True)
