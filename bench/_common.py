@@ -2,23 +2,19 @@
 
 import os
 import platform
-import statistics
 import sys
 import time
 from pathlib import Path
+
+import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 
 def timeit(fn, *, repeat=7, warmup=1):
-    for _ in range(warmup):
-        fn()
-    ts = []
-    for _ in range(repeat):
-        t = time.perf_counter()
-        fn()
-        ts.append(time.perf_counter() - t)
-    return statistics.median(ts), (max(ts) - min(ts)) / 2
+    """(median, half range) of ``repeat`` timed calls of ``fn``, seconds."""
+    ts = interleaved([fn], repeat=repeat, warmup=warmup)[0]
+    return float(np.median(ts)), float(ts.max() - ts.min()) / 2
 
 
 def interleaved(fns, *, repeat=9, warmup=1):
@@ -37,7 +33,6 @@ def interleaved(fns, *, repeat=9, warmup=1):
             t = time.perf_counter()
             fn()
             t_fn.append(time.perf_counter() - t)
-    import numpy as np
     return [np.array(t) for t in ts]
 
 
