@@ -365,3 +365,32 @@ def test_band_order_visits_every_band_once():
         band_rows, stride = _band_order(rows)
         n = -(-rows // band_rows)
         assert 1 <= band_rows <= 32 and sorted(i * stride % n for i in range(n)) == list(range(n)), rows
+
+
+@pytest.mark.parametrize("shape", [(37, 53), (1, 1), (64, 8)])
+def test_flag_counts_match_numpy(shape):
+    from vidcomp.relight.kernels import flag_counts
+    rng = np.random.default_rng(shape[0])
+    flags = (rng.integers(0, 16, shape) * (rng.random(shape) < 0.3)).astype(np.uint8)
+    flags[shape[0] // 2] = 0  # an empty row among full ones
+    mask = rng.random(shape) < 0.5
+    bits = (1, 2, 4, 8)
+    counts, none = flag_counts(flags)
+    assert counts.tolist() == [np.count_nonzero(flags & b) for b in bits] and not none.any()
+    counts_m, inside = flag_counts(flags, mask)
+    assert np.array_equal(counts_m, counts)
+    assert inside.tolist() == [np.count_nonzero((flags & b).astype(bool) & mask) for b in bits]
+    assert flag_counts(flags, np.asfortranarray(mask))[1].tolist() == inside.tolist()  # any layout
+
+
+def test_no_depth_note_only_when_inside_the_mask(phong10):
+    light = [PointLight(phong10.center + 0.3 * angles_to_dirs(5.0, 30.0), 1.0)]
+    for cols, noted in ((slice(0, 2), False), (slice(70, 90), True)):
+        ds = make_dataset(AnalyticScene(brdf="phong"), quarter_sphere_directions(10.0))
+        assert not ds.mask[:, cols].any() if not noted else ds.mask[:, cols].any()
+        ds.depth[:, cols] = np.nan
+        ds.__dict__.pop("points", None)
+        _, info = relight(ds, light, method="depth", return_info=True)
+        n = int(np.count_nonzero(info.flags & NO_DEPTH))
+        assert n == ds.height * (cols.stop - cols.start)
+        assert any(f"{n} pixels have no depth" in s for s in info.notes) == noted, info.notes

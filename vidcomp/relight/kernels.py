@@ -872,9 +872,10 @@ def depth_relight(stack, pts, tri, lights, *, step=1, dmin, planar=None):
     ho, wo = -(-h // step), -(-w // step)
     cout = lights["inten"].shape[1]
     out = np.empty((ho, wo, cout), np.float32)
-    flags = np.zeros((ho, wo), np.uint8)
+    flags = np.empty((ho, wo), np.uint8)  # the kernel zeroes each row
     if len(lights["kinds"]) == 0:  # the kernel's first light writes the output
         out[...] = 0.0
+        flags[...] = 0
         return out, flags
     planes = ray_planes(tri, lights)
     planes32, rel32 = planes.astype(np.float32), tri.rel.astype(np.float32)  # for the held-triangle test, once
@@ -890,6 +891,39 @@ def depth_relight(stack, pts, tri, lights, *, step=1, dmin, planar=None):
                       *_band_order(y1 - y0))
         release()
     return out, flags
+
+
+@nb.njit(parallel=True, cache=True)
+def _flag_rows(flags, mask, masked, counts):
+    h, w = flags.shape
+    for y in nb.prange(h):
+        acc = np.uint8(0)
+        for x in range(w):
+            acc |= flags[y, x]
+        if acc == 0:  # most rows: nothing to count
+            continue
+        for j in range(2 if masked else 1):  # all pixels, then those in the mask
+            c0 = c1 = c2 = c3 = 0  # one pass, four counters: it vectorises
+            for x in range(w):
+                f = np.int64(flags[y, x]) & (-np.int64(mask[y, x]) if j else np.int64(255))  # mask 0/1
+                c0 += f & 1
+                c1 += (f >> 1) & 1
+                c2 += (f >> 2) & 1
+                c3 += (f >> 3) & 1
+            counts[y, 4 * j], counts[y, 4 * j + 1], counts[y, 4 * j + 2], counts[y, 4 * j + 3] = c0, c1, c2, c3
+
+
+def flag_counts(flags, mask=None):
+    """Pixels with each flag bit set, (4,) int64 for bits 1, 2, 4, 8, and of those inside ``mask`` (or 0s): one pass.
+
+    Four ``np.count_nonzero(flags & bit)`` (and a masked ``np.any`` each)
+    took ~1.6 ms at 1080p, ~15% of a depth relight's whole time.
+    """
+    counts = np.zeros((flags.shape[0], 8), np.int64)
+    m = np.zeros((1, 1), np.uint8) if mask is None else mask.view(np.uint8)
+    _flag_rows(flags, m, mask is not None, counts)
+    total = counts.sum(axis=0)
+    return total[:4], total[4:]
 
 
 def _band_order(rows):

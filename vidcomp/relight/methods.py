@@ -26,7 +26,7 @@ import numpy as np
 from ..colour import eotf_inverse_sRGB
 from ..errors import InputError
 from ..lights import AreaLight, DirectionalLight, EnvironmentLight, PointLight
-from .kernels import CLAMPED, MISSED, NO_DEPTH, OUTSIDE, depth_relight, superpose, superpose_sub
+from .kernels import CLAMPED, MISSED, NO_DEPTH, OUTSIDE, depth_relight, flag_counts, superpose, superpose_sub
 
 __all__ = ["relight", "RelightInfo", "METHODS", "validate_method", "MIN_DISTANCE_FRACTION",
            "AUTO_TOLERANCE", "AUTO_STEP", "expand_lights"]
@@ -270,13 +270,14 @@ def relight(dataset, lights, *, method: str = "auto", tolerance: float = AUTO_TO
         info.notes.extend(env_notes)
     info.flags = flags
     if flags is not None:
+        counts, in_mask = flag_counts(flags, dataset.mask)  # bits 1, 2, 4, 8
         for bit, what in ((NO_DEPTH, "have no depth (fixed-distance weights used)"),
                           (CLAMPED, f"are nearer a light than {MIN_DISTANCE_FRACTION:g} x radius (clamped)"),
                           (MISSED, "lie outside the light surface (fixed-distance weights used)"),
                           (OUTSIDE, "see a light outside the sampled region (projected)")):
-            count = int(np.count_nonzero(flags & bit))
-            if count and not (bit == NO_DEPTH and dataset.mask is not None
-                              and not np.any((flags & bit).astype(bool) & dataset.mask)):
+            b = bit.bit_length() - 1
+            count = int(counts[b])
+            if count and not (bit == NO_DEPTH and dataset.mask is not None and in_mask[b] == 0):
                 info.notes.append(f"{count} pixels {what}")
     return (out, info) if return_info else out
 
