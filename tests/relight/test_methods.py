@@ -340,9 +340,11 @@ def test_outside_runs_give_the_per_pixel_picture(phong10, rgb):
 def test_depth_picture_does_not_depend_on_the_row_bands(phong10, phong_scene, monkeypatch):
     """The kernel relights bands of rows, a band's rows in order, and sizes each held triangle's chunk from
     where its run ended in the row above: only how many pixels are tested at once, never which triangle or
-    weights a pixel gets.  One-row bands (no guesses), odd bands in a scattered order and the default must
-    give the same picture, every row written once (to rounding: how far an outside run reaches depends on the
-    chunk, and a pixel the run does not reach is projected by the scalar path, equal to a few ulps)."""
+    weights a pixel gets; the threads take bands in turns.  One-row bands (no guesses), odd bands, one band
+    for the whole image (a thread finds none left) and the default, on one thread and on all, must give the
+    same picture, every row written once (to rounding: how far an outside run reaches depends on the chunk,
+    and a pixel the run does not reach is projected by the scalar path, equal to a few ulps)."""
+    import numba
     from vidcomp.relight import kernels
     from vidcomp.relight.methods import MIN_DISTANCE_FRACTION, _light_arrays, expand_lights
     lights = [PointLight(phong_scene.center + 0.3 * phong_scene.light_radius * angles_to_dirs(12.0, 40.0), 1.0),
@@ -353,18 +355,38 @@ def test_depth_picture_does_not_depend_on_the_row_bands(phong10, phong_scene, mo
     def run():
         return kernels.depth_relight(phong10.images, phong10.points, tri, la, dmin=MIN_DISTANCE_FRACTION * tri.radius)
     ref, fref = run()
-    for order in ((1, 1), (7, 5), (phong10.height, 1)):  # 18 bands of 7 rows, stride 5: prime to 18
-        monkeypatch.setattr(kernels, "_band_order", lambda rows, order=order: order)
-        out, fl = run()
-        assert np.allclose(out, ref, rtol=EXACT_REL, atol=EXACT_REL * ref.max()) and np.array_equal(fl, fref), order
+    threads = numba.get_num_threads()
+    try:
+        for nthreads in sorted({1, threads}):
+            numba.set_num_threads(nthreads)
+            for rows in (1, 7, phong10.height):
+                monkeypatch.setattr(kernels, "_band_rows", lambda _, rows=rows: rows)
+                out, fl = run()
+                assert np.allclose(out, ref, rtol=EXACT_REL, atol=EXACT_REL * ref.max()), (nthreads, rows)
+                assert np.array_equal(fl, fref), (nthreads, rows)
+    finally:
+        numba.set_num_threads(threads)
 
 
-def test_band_order_visits_every_band_once():
-    from vidcomp.relight.kernels import _band_order
-    for rows in range(1, 400):
-        band_rows, stride = _band_order(rows)
-        n = -(-rows // band_rows)
-        assert 1 <= band_rows <= 32 and sorted(i * stride % n for i in range(n)) == list(range(n)), rows
+def test_band_counter_hands_out_each_value_once():
+    """The bands' counter under contention: every thread adds in a tight loop, and no value is taken twice
+    or skipped (a plain load, add and store would lose updates between two threads)."""
+    import numba
+
+    from vidcomp.relight.kernels import _band_rows, _fetch_add
+
+    @numba.njit(parallel=True)
+    def take(counter, got, per_thread):
+        for t in numba.prange(got.shape[0]):
+            for i in range(per_thread):
+                got[t, i] = _fetch_add(counter)
+
+    n = max(2, numba.get_num_threads())
+    got = np.empty((n, 20000), np.int64)
+    counter = np.zeros(1, np.int64)
+    take(counter, got, got.shape[1])
+    assert counter[0] == got.size and np.array_equal(np.sort(got.ravel()), np.arange(got.size))
+    assert all(1 <= _band_rows(rows) <= max(1, min(32, rows)) for rows in range(1, 400))
 
 
 @pytest.mark.parametrize("shape", [(37, 53), (1, 1), (64, 8)])

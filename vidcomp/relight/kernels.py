@@ -72,6 +72,19 @@ def _prefetch(typingctx, arr, idx):
     return types.void(arr, idx), codegen
 
 
+@intrinsic
+def _fetch_add(typingctx, counter):
+    """Add one to ``counter[0]`` atomically and return its value before (LLVM's ``atomicrmw add``, monotonic:
+    the threads only need to agree on who took which value)."""
+    if not isinstance(counter, types.Array) or counter.dtype != types.int64:
+        return None
+
+    def codegen(context, builder, sig, args):
+        ary = context.make_array(sig.args[0])(context, builder, args[0])
+        return builder.atomic_rmw("add", ary.data, ir.Constant(ir.IntType(64), 1), "monotonic")
+    return types.int64(counter), codegen
+
+
 def _raw(stack):
     """(the array the kernels index, its decode table) for any stack."""
     if hasattr(stack, "lut"):  # Stack8
@@ -674,7 +687,7 @@ def _outside_run(pp, y, xo, n, step, c0, c1, c2, radius, d2min, pf, l0, l1, l2, 
 @nb.njit(parallel=True, cache=True, error_model="numpy", fastmath=FASTMATH)
 def _depth_kernel(pp, step, y0, y1, center, radius, dmin, kinds, lvec, lnrm, lrd, inten, fb_idx, fb_w,
                   planes, minv, nbr, tris, dirs, rel, normal, offset, seed, cube_n, boundary, stack, table, out, flags,
-                  sflat, oflat, planes32, rel32, band_rows, band_stride):
+                  sflat, oflat, planes32, rel32, band_rows, nthreads, next_band):
     """Rows ``y0:y1`` of the output, one light at a time along each row.
 
     Along a row the ray from each pixel mostly meets the previous pixel's
@@ -700,154 +713,159 @@ def _depth_kernel(pp, step, y0, y1, center, radius, dmin, kinds, lvec, lnrm, lrd
     d2min = dmin * dmin
     c0, c1, c2 = center[0], center[1], center[2]
     nband = -(-(y1 - y0) // band_rows)
-    for it in nb.prange(nband):
-        band = (it * band_stride) % nband  # the threads' shares of bands spread over the image (see _band_order)
-        tprev = np.full(nl, -1, np.int64)
-        held = np.empty(CHUNK, np.uint8)
-        held64 = held.view(np.uint64)
-        cw = np.empty((3, CHUNK), np.float32)
-        cw3 = np.empty((3, 3 * CHUNK), np.float32)
-        obuf = np.empty((10, CHUNK))
-        path = np.empty((OUTSIDE_STEPS, 2), np.int64)
-        ok = np.empty(CHUNK, np.bool_)
-        oarg = np.empty((2, CHUNK), np.int32)  # per pixel: nearest candidate edge, cube-map cell
-        zero, one = np.float32(0.0), np.float32(1.0)
-        c0f, c1f, c2f = np.float32(c0), np.float32(c1), np.float32(c2)
-        d2minf = np.float32(d2min)
-        tend = np.empty((nl, tris.shape[0]), np.int64)  # where each triangle's last held run ended
-        trow = np.full((nl, tris.shape[0]), -1, np.int64)  # and in which row
-        for yo in range(y0 + band * band_rows, min(y1, y0 + (band + 1) * band_rows)):
-            y = yo * step
-            flags[yo, :] = 0
-            for li in range(nl):
-                pf = 1.0 if kinds[li] == 0 else 0.0  # point light: d = L - m; directional: d = u, |d| = 1
-                lambertian = lnrm[li, 0] != 0.0 or lnrm[li, 1] != 0.0 or lnrm[li, 2] != 0.0
-                e0, e1, e2 = lnrm[li, 0], lnrm[li, 1], lnrm[li, 2]
-                l0, l1, l2 = lvec[li, 0], lvec[li, 1], lvec[li, 2]
-                rd2 = lrd[li] * lrd[li]
-                l0f, l1f, l2f, pff, rd2f = np.float32(l0), np.float32(l1), np.float32(l2), np.float32(pf), np.float32(rd2)
-                g0, g1, g2 = inten[li, 0], inten[li, 1 % cout], inten[li, 2 % cout]
-                t = -1  # the held triangle
-                switched = False  # t was taken from the previous one's neighbour and has not held a pixel yet
-                otry = False  # the last pixel was projected from outside the region: try an outside run
-                oskip = 0  # outside pixels left to take one by one after a failed try
-                i0 = i1 = i2 = 0
-                xo = 0
-                chunk = CHUNK_MIN
-                while xo < wo:
-                    if t >= 0:
-                        n = min(chunk, wo - xo)
-                        p = planes32
-                        k30, k31, k32, k33 = p[li, t, 3, 0], p[li, t, 3, 1], p[li, t, 3, 2], p[li, t, 3, 3]
-                        a00, a01, a02, a03 = p[li, t, 0, 0], p[li, t, 0, 1], p[li, t, 0, 2], p[li, t, 0, 3]
-                        a10, a11, a12, a13 = p[li, t, 1, 0], p[li, t, 1, 1], p[li, t, 1, 2], p[li, t, 1, 3]
-                        a20, a21, a22, a23 = p[li, t, 2, 0], p[li, t, 2, 1], p[li, t, 2, 2], p[li, t, 2, 3]
-                        r00, r01, r02 = rel32[i0, 0], rel32[i0, 1], rel32[i0, 2]
-                        r10, r11, r12 = rel32[i1, 0], rel32[i1, 1], rel32[i1, 2]
-                        r20, r21, r22 = rel32[i2, 0], rel32[i2, 1], rel32[i2, 2]
-                        for k in range(n):
-                            x = np.uint64((xo + k) * step)  # unsigned indices: no wraparound test, so it vectorises
-                            ku = np.uint64(k)
-                            m0 = pp[0, y, x] - c0f
-                            m1 = pp[1, y, x] - c1f
-                            m2 = pp[2, y, x] - c2f
-                            d0, d1, d2 = l0f - pff * m0, l1f - pff * m1, l2f - pff * m2
-                            dd = pff * (d0 * d0 + d1 * d1 + d2 * d2) + (one - pff)
-                            kk = k30 * m0 + k31 * m1 + k32 * m2 + k33
-                            w0 = a00 * m0 + a01 * m1 + a02 * m2 + a03
-                            w1 = a10 * m0 + a11 * m1 + a12 * m2 + a13
-                            w2 = a20 * m0 + a21 * m1 + a22 * m2 + a23
-                            sw = w0 + w1 + w2
-                            tol = np.float32(-1e-12) * (abs(w0) + abs(w1) + abs(w2))
-                            # NaN depth fails every comparison, so it is never held
-                            held[ku] = ((pp[2, y, x] > zero) & (dd >= d2minf) & (kk > zero) & (sw > zero)
-                                        & (sw * sw > np.float32(1e-18) * dd) & (w0 >= tol) & (w1 >= tol) & (w2 >= tol))
-                            w0 = w0 if w0 > zero else zero  # (a select; max() does not vectorise)
-                            w1 = w1 if w1 > zero else zero
-                            w2 = w2 if w2 > zero else zero
-                            sc = one / ((w0 + w1 + w2) * (pff * dd + (one - pff) * rd2f))
-                            if lambertian:
-                                cosine = -(np.float32(e0) * d0 + np.float32(e1) * d1 + np.float32(e2) * d2)
-                                sc *= np.float32(4.0) * (cosine if cosine > zero else zero) / math.sqrt(dd)
-                            q0, q1, q2 = r00 - m0, r01 - m1, r02 - m2
-                            v0 = w0 * sc * (q0 * q0 + q1 * q1 + q2 * q2)
-                            q0, q1, q2 = r10 - m0, r11 - m1, r12 - m2
-                            v1 = w1 * sc * (q0 * q0 + q1 * q1 + q2 * q2)
-                            q0, q1, q2 = r20 - m0, r21 - m1, r22 - m2
-                            v2 = w2 * sc * (q0 * q0 + q1 * q1 + q2 * q2)
-                            cw[0, ku] = v0
-                            cw[1, ku] = v1
-                            cw[2, ku] = v2
-                        k = 0  # the first pixel not held: eight flags at a time
-                        while k < n:
-                            word = held64[k // 8]
-                            if word != ALL_HELD:
-                                k += trailing_zeros(~word & ALL_HELD) // 8
-                                break
-                            k += 8
-                        k = min(k, n)
-                        if fused:
-                            _fill_cw3(cw, cw3, g0, g1, g2, k)
-                        _gather_run(fused, stack, table, out, sflat, oflat, inten, li, yo, xo, y, step, i0, i1, i2, cw,
-                                    cw3, k)
-                        xo += k
-                        if k == n:
-                            chunk = min(2 * chunk, CHUNK)
-                            switched = False
-                            continue
-                        chunk = CHUNK_MIN
-                        if k > 0 or not switched:
-                            tend[li, t], trow[li, t] = xo, yo  # t's run ends here: the next row's guess
-                            # pixel xo left the held triangle: hold the neighbour across the edge it left by
-                            x = xo * step
-                            kk, w0, w1, w2 = _ray_test(planes, li, t, pp[0, y, x] - c0, pp[1, y, x] - c1,
-                                                       pp[2, y, x] - c2)
-                            nxt = nbr[t, _weakest(w0, w1, w2)]
-                            if kk > 0.0 and w0 + w1 + w2 > 0.0 and nxt >= 0:
-                                t, switched = nxt, True
-                                i0, i1, i2 = tris[t, 0], tris[t, 1], tris[t, 2]
-                                chunk = _chunk_for(tend, trow, li, t, yo, xo)
-                                continue
-                    if otry:
-                        n = min(chunk, wo - xo)
-                        k, ja, jb = _outside_run(pp, y, xo, n, step, c0, c1, c2, radius, d2min, pf, l0, l1, l2, e0, e1,
-                                                 e2, lambertian, rd2, g0, g1, g2, li, planes, nbr, seed, tris, dirs, rel,
-                                                 cube_n, boundary, obuf, ok, oarg, path, cw, cw3)
-                        if k > 0:
-                            _gather_run(fused, stack, table, out, sflat, oflat, inten, li, yo, xo, y, step, ja, jb, ja,
-                                        cw, cw3, k)
-                            for j in range(k):
-                                flags[yo, xo + j] |= OUTSIDE
+    # the threads take bands in turn as they finish one (a near light's cost is far from even over the
+    # image); the picture does not depend on which thread relights a band, or when
+    for _ in nb.prange(nthreads):
+        while True:
+            band = _fetch_add(next_band)
+            if band >= nband:
+                break
+            tprev = np.full(nl, -1, np.int64)
+            held = np.empty(CHUNK, np.uint8)
+            held64 = held.view(np.uint64)
+            cw = np.empty((3, CHUNK), np.float32)
+            cw3 = np.empty((3, 3 * CHUNK), np.float32)
+            obuf = np.empty((10, CHUNK))
+            path = np.empty((OUTSIDE_STEPS, 2), np.int64)
+            ok = np.empty(CHUNK, np.bool_)
+            oarg = np.empty((2, CHUNK), np.int32)  # per pixel: nearest candidate edge, cube-map cell
+            zero, one = np.float32(0.0), np.float32(1.0)
+            c0f, c1f, c2f = np.float32(c0), np.float32(c1), np.float32(c2)
+            d2minf = np.float32(d2min)
+            tend = np.empty((nl, tris.shape[0]), np.int64)  # where each triangle's last held run ended
+            trow = np.full((nl, tris.shape[0]), -1, np.int64)  # and in which row
+            for yo in range(y0 + band * band_rows, min(y1, y0 + (band + 1) * band_rows)):
+                y = yo * step
+                flags[yo, :] = 0
+                for li in range(nl):
+                    pf = 1.0 if kinds[li] == 0 else 0.0  # point light: d = L - m; directional: d = u, |d| = 1
+                    lambertian = lnrm[li, 0] != 0.0 or lnrm[li, 1] != 0.0 or lnrm[li, 2] != 0.0
+                    e0, e1, e2 = lnrm[li, 0], lnrm[li, 1], lnrm[li, 2]
+                    l0, l1, l2 = lvec[li, 0], lvec[li, 1], lvec[li, 2]
+                    rd2 = lrd[li] * lrd[li]
+                    l0f, l1f, l2f, pff, rd2f = np.float32(l0), np.float32(l1), np.float32(l2), np.float32(pf), np.float32(rd2)
+                    g0, g1, g2 = inten[li, 0], inten[li, 1 % cout], inten[li, 2 % cout]
+                    t = -1  # the held triangle
+                    switched = False  # t was taken from the previous one's neighbour and has not held a pixel yet
+                    otry = False  # the last pixel was projected from outside the region: try an outside run
+                    oskip = 0  # outside pixels left to take one by one after a failed try
+                    i0 = i1 = i2 = 0
+                    xo = 0
+                    chunk = CHUNK_MIN
+                    while xo < wo:
+                        if t >= 0:
+                            n = min(chunk, wo - xo)
+                            p = planes32
+                            k30, k31, k32, k33 = p[li, t, 3, 0], p[li, t, 3, 1], p[li, t, 3, 2], p[li, t, 3, 3]
+                            a00, a01, a02, a03 = p[li, t, 0, 0], p[li, t, 0, 1], p[li, t, 0, 2], p[li, t, 0, 3]
+                            a10, a11, a12, a13 = p[li, t, 1, 0], p[li, t, 1, 1], p[li, t, 1, 2], p[li, t, 1, 3]
+                            a20, a21, a22, a23 = p[li, t, 2, 0], p[li, t, 2, 1], p[li, t, 2, 2], p[li, t, 2, 3]
+                            r00, r01, r02 = rel32[i0, 0], rel32[i0, 1], rel32[i0, 2]
+                            r10, r11, r12 = rel32[i1, 0], rel32[i1, 1], rel32[i1, 2]
+                            r20, r21, r22 = rel32[i2, 0], rel32[i2, 1], rel32[i2, 2]
+                            for k in range(n):
+                                x = np.uint64((xo + k) * step)  # unsigned indices: no wraparound test, so it vectorises
+                                ku = np.uint64(k)
+                                m0 = pp[0, y, x] - c0f
+                                m1 = pp[1, y, x] - c1f
+                                m2 = pp[2, y, x] - c2f
+                                d0, d1, d2 = l0f - pff * m0, l1f - pff * m1, l2f - pff * m2
+                                dd = pff * (d0 * d0 + d1 * d1 + d2 * d2) + (one - pff)
+                                kk = k30 * m0 + k31 * m1 + k32 * m2 + k33
+                                w0 = a00 * m0 + a01 * m1 + a02 * m2 + a03
+                                w1 = a10 * m0 + a11 * m1 + a12 * m2 + a13
+                                w2 = a20 * m0 + a21 * m1 + a22 * m2 + a23
+                                sw = w0 + w1 + w2
+                                tol = np.float32(-1e-12) * (abs(w0) + abs(w1) + abs(w2))
+                                # NaN depth fails every comparison, so it is never held
+                                held[ku] = ((pp[2, y, x] > zero) & (dd >= d2minf) & (kk > zero) & (sw > zero)
+                                            & (sw * sw > np.float32(1e-18) * dd) & (w0 >= tol) & (w1 >= tol) & (w2 >= tol))
+                                w0 = w0 if w0 > zero else zero  # (a select; max() does not vectorise)
+                                w1 = w1 if w1 > zero else zero
+                                w2 = w2 if w2 > zero else zero
+                                sc = one / ((w0 + w1 + w2) * (pff * dd + (one - pff) * rd2f))
+                                if lambertian:
+                                    cosine = -(np.float32(e0) * d0 + np.float32(e1) * d1 + np.float32(e2) * d2)
+                                    sc *= np.float32(4.0) * (cosine if cosine > zero else zero) / math.sqrt(dd)
+                                q0, q1, q2 = r00 - m0, r01 - m1, r02 - m2
+                                v0 = w0 * sc * (q0 * q0 + q1 * q1 + q2 * q2)
+                                q0, q1, q2 = r10 - m0, r11 - m1, r12 - m2
+                                v1 = w1 * sc * (q0 * q0 + q1 * q1 + q2 * q2)
+                                q0, q1, q2 = r20 - m0, r21 - m1, r22 - m2
+                                v2 = w2 * sc * (q0 * q0 + q1 * q1 + q2 * q2)
+                                cw[0, ku] = v0
+                                cw[1, ku] = v1
+                                cw[2, ku] = v2
+                            k = 0  # the first pixel not held: eight flags at a time
+                            while k < n:
+                                word = held64[k // 8]
+                                if word != ALL_HELD:
+                                    k += trailing_zeros(~word & ALL_HELD) // 8
+                                    break
+                                k += 8
+                            k = min(k, n)
+                            if fused:
+                                _fill_cw3(cw, cw3, g0, g1, g2, k)
+                            _gather_run(fused, stack, table, out, sflat, oflat, inten, li, yo, xo, y, step, i0, i1, i2, cw,
+                                        cw3, k)
                             xo += k
-                            chunk = min(2 * chunk, CHUNK) if k == n else CHUNK_MIN
-                            continue
-                        otry, oskip, chunk = False, 8, CHUNK_MIN
-                    # pixel xo is not held: _pixel_light walks on from the held triangle, or takes the general path
-                    switched = False
-                    x = xo * step
-                    m0 = pp[0, y, x] - c0
-                    m1 = pp[1, y, x] - c1
-                    m2 = pp[2, y, x] - c2
-                    valid = m0 == m0 and pp[2, y, x] > 0.0
-                    tprev[li] = t
-                    j0, j1, j2, w0, w1, w2, f = _pixel_light(
-                        valid, m0, m1, m2, li, kinds, lvec, lnrm, lrd, fb_idx, fb_w, radius, dmin, tprev, planes,
-                        minv, nbr, tris, dirs, rel, normal, offset, seed, cube_n, boundary)
-                    flags[yo, xo] |= f
-                    _gather_add(stack, table, out, inten, li, yo, xo, y, x, j0, j1, j2, w0, w1, w2, cin, cout)
-                    # hold the triangle the walk ended in; after a projection the next pixel is
-                    # likely outside too, and its general walk then starts from the seed at once
-                    t = tprev[li] if f & OUTSIDE == 0 else -1
-                    if f & OUTSIDE:
-                        otry, oskip = oskip == 0, max(oskip - 1, 0)
-                    else:
-                        oskip = 0  # back in the region: the next outside pixel may start a run at once
-                    xo += 1
+                            if k == n:
+                                chunk = min(2 * chunk, CHUNK)
+                                switched = False
+                                continue
+                            chunk = CHUNK_MIN
+                            if k > 0 or not switched:
+                                tend[li, t], trow[li, t] = xo, yo  # t's run ends here: the next row's guess
+                                # pixel xo left the held triangle: hold the neighbour across the edge it left by
+                                x = xo * step
+                                kk, w0, w1, w2 = _ray_test(planes, li, t, pp[0, y, x] - c0, pp[1, y, x] - c1,
+                                                           pp[2, y, x] - c2)
+                                nxt = nbr[t, _weakest(w0, w1, w2)]
+                                if kk > 0.0 and w0 + w1 + w2 > 0.0 and nxt >= 0:
+                                    t, switched = nxt, True
+                                    i0, i1, i2 = tris[t, 0], tris[t, 1], tris[t, 2]
+                                    chunk = _chunk_for(tend, trow, li, t, yo, xo)
+                                    continue
+                        if otry:
+                            n = min(chunk, wo - xo)
+                            k, ja, jb = _outside_run(pp, y, xo, n, step, c0, c1, c2, radius, d2min, pf, l0, l1, l2, e0, e1,
+                                                     e2, lambertian, rd2, g0, g1, g2, li, planes, nbr, seed, tris, dirs, rel,
+                                                     cube_n, boundary, obuf, ok, oarg, path, cw, cw3)
+                            if k > 0:
+                                _gather_run(fused, stack, table, out, sflat, oflat, inten, li, yo, xo, y, step, ja, jb, ja,
+                                            cw, cw3, k)
+                                for j in range(k):
+                                    flags[yo, xo + j] |= OUTSIDE
+                                xo += k
+                                chunk = min(2 * chunk, CHUNK) if k == n else CHUNK_MIN
+                                continue
+                            otry, oskip, chunk = False, 8, CHUNK_MIN
+                        # pixel xo is not held: _pixel_light walks on from the held triangle, or takes the general path
+                        switched = False
+                        x = xo * step
+                        m0 = pp[0, y, x] - c0
+                        m1 = pp[1, y, x] - c1
+                        m2 = pp[2, y, x] - c2
+                        valid = m0 == m0 and pp[2, y, x] > 0.0
+                        tprev[li] = t
+                        j0, j1, j2, w0, w1, w2, f = _pixel_light(
+                            valid, m0, m1, m2, li, kinds, lvec, lnrm, lrd, fb_idx, fb_w, radius, dmin, tprev, planes,
+                            minv, nbr, tris, dirs, rel, normal, offset, seed, cube_n, boundary)
+                        flags[yo, xo] |= f
+                        _gather_add(stack, table, out, inten, li, yo, xo, y, x, j0, j1, j2, w0, w1, w2, cin, cout)
+                        # hold the triangle the walk ended in; after a projection the next pixel is
+                        # likely outside too, and its general walk then starts from the seed at once
+                        t = tprev[li] if f & OUTSIDE == 0 else -1
+                        if f & OUTSIDE:
+                            otry, oskip = oskip == 0, max(oskip - 1, 0)
+                        else:
+                            oskip = 0  # back in the region: the next outside pixel may start a run at once
+                        xo += 1
+                        if t >= 0:
+                            i0, i1, i2 = tris[t, 0], tris[t, 1], tris[t, 2]
+                            chunk = _chunk_for(tend, trow, li, t, yo, xo)
                     if t >= 0:
-                        i0, i1, i2 = tris[t, 0], tris[t, 1], tris[t, 2]
-                        chunk = _chunk_for(tend, trow, li, t, yo, xo)
-                if t >= 0:
-                    tend[li, t], trow[li, t] = wo, yo
+                        tend[li, t], trow[li, t] = wo, yo
 
 
 def depth_relight(stack, pts, tri, lights, *, step=1, dmin, planar=None):
@@ -888,7 +906,7 @@ def depth_relight(stack, pts, tri, lights, *, step=1, dmin, planar=None):
                       lights["vec"], lights["nrm"], lights["rd"], lights["inten"], lights["fb_idx"],
                       lights["fb_w"], planes, tri.minv, tri.nbr, tri.tris, tri.dirs, tri.rel, tri.normal, tri.offset,
                       tri.seed, tri.cube_n, tri.boundary, arr, table, out, flags, sflat, oflat, planes32, rel32,
-                      *_band_order(y1 - y0))
+                      _band_rows(y1 - y0), nb.get_num_threads(), np.zeros(1, np.int64))
         release()
     return out, flags
 
@@ -926,24 +944,20 @@ def flag_counts(flags, mask=None):
     return total[:4], total[4:]
 
 
-def _band_order(rows):
-    """The depth kernel's bands of rows: ``(rows per band, stride)``.
+def _band_rows(rows):
+    """Rows per band of the depth kernel: at most 32, and at least 8 bands per thread.
 
     A thread relights a band's rows in order, so that each row's held runs
-    size the next row's chunks (:func:`_chunk_for`); a band is at most 32
-    rows, and there are at least 8 per thread.  The threading layer gives
-    each thread a contiguous share of the loop, but a near light's cost is
-    far from even over the image (at 1080p the top half of the bench's near
-    light takes 1.7x the bottom's), so iteration ``i`` takes band
-    ``i * stride mod bands``, a stride near ``bands / golden ratio`` and prime
-    to it: any contiguous share of iterations is spread over the image.
+    size the next row's chunks (:func:`_chunk_for`), and takes the next
+    band when it is done (an atomic counter).  The threading layers share a
+    prange out in contiguous blocks, and a near light's cost is far from
+    even over the image (at 1080p the top half of the bench's near light
+    takes 1.7x the bottom's): session 8's fixed shares, even when spread
+    over the image, left the second thread idle ~25% of the time (perf).
+    Taken in turns, 1080p near light 1.09-1.12x faster, three lights the
+    same (same process); 16-row bands were 2% slower.
     """
-    band_rows = max(1, min(32, rows // (8 * nb.get_num_threads())))
-    n = -(-rows // band_rows)
-    stride = max(1, round(n * 0.618))
-    while math.gcd(stride, n) != 1:
-        stride += 1
-    return band_rows, stride
+    return max(1, min(32, rows // (8 * nb.get_num_threads())))
 
 
 # A memory-mapped store is relit in bands of rows, and the band's pages are
