@@ -416,3 +416,31 @@ def test_no_depth_note_only_when_inside_the_mask(phong10):
         n = int(np.count_nonzero(info.flags & NO_DEPTH))
         assert n == ds.height * (cols.stop - cols.start)
         assert any(f"{n} pixels have no depth" in s for s in info.notes) == noted, info.notes
+
+
+def test_depth_weights_of_any_points_array_are_the_images(phong10, phong_scene):
+    """depth_weights takes row segments in turns, and the GPU path passes the pixels it leaves to the CPU as
+    one (1, n) row: the same points as an image, as one row, on one thread and on all, get the same
+    corners and weights (the walk restarts at each segment; pixels on an edge may name the neighbour
+    across it, with the same weights to rounding)."""
+    import numba
+
+    from vidcomp.relight.kernels import depth_weights
+    from vidcomp.relight.methods import _light_arrays, expand_lights
+    lights = [PointLight(phong_scene.center + 0.3 * phong_scene.light_radius * angles_to_dirs(12.0, 40.0), 1.0),
+              PointLight(phong10.center + [0.05, -0.1, 0.15], 1.0)]  # a near light and one behind the surface
+    la = _light_arrays(phong10, expand_lights(phong10, lights), 3)
+    ref_i, ref_w = depth_weights(phong10, la)
+    nl, h, w = ref_i.shape[:3]
+    threads = numba.get_num_threads()
+    try:
+        for nthreads in sorted({1, threads}):
+            numba.set_num_threads(nthreads)
+            for pts in (phong10.points, phong10.points.reshape(1, -1, 3), phong10.points.reshape(-1, 1, 3)):
+                i, wt = (a.reshape(nl, h, w, 3) for a in depth_weights(phong10, la, pts))
+                same = (i == ref_i).all(-1)
+                assert same.mean() > 0.999, (nthreads, pts.shape)
+                assert np.allclose(wt[same], ref_w[same], rtol=1e-6, atol=1e-7 * ref_w.max()), (nthreads, pts.shape)
+                assert np.allclose(wt.sum(-1), ref_w.sum(-1), rtol=1e-5, atol=1e-7 * ref_w.max())
+    finally:
+        numba.set_num_threads(threads)

@@ -987,27 +987,38 @@ def _bands(stack, ho, step):
         yield y0, min(ho, y0 + rows), release
 
 
+WEIGHT_SEGMENT = 1024  # pixels of a row per work item of the per-pixel kernel (the walk restarts at each)
+
+
 @nb.njit(parallel=True, cache=True, error_model="numpy")
 def _depth_weights_kernel(pts, center, radius, dmin, kinds, lvec, lnrm, lrd, fb_idx, fb_w, planes,
-                          minv, nbr, tris, dirs, rel, normal, offset, seed, cube_n, boundary, idx, wts, flags):
+                          minv, nbr, tris, dirs, rel, normal, offset, seed, cube_n, boundary, idx, wts, flags,
+                          nthreads, next_item):
     h, w = pts.shape[:2]
     nl = kinds.shape[0]
-    for y in nb.prange(h):
-        tprev = np.full(nl, -1, np.int64)
-        for x in range(w):
-            m0 = pts[y, x, 0] - center[0]
-            m1 = pts[y, x, 1] - center[1]
-            m2 = pts[y, x, 2] - center[2]
-            valid = pts[y, x, 0] == pts[y, x, 0] and pts[y, x, 2] > 0.0
-            fl = 0
-            for li in range(nl):
-                i0, i1, i2, w0, w1, w2, f = _pixel_light(
-                    valid, m0, m1, m2, li, kinds, lvec, lnrm, lrd, fb_idx, fb_w, radius, dmin, tprev, planes,
-                    minv, nbr, tris, dirs, rel, normal, offset, seed, cube_n, boundary)
-                fl |= f
-                idx[li, y, x, 0], idx[li, y, x, 1], idx[li, y, x, 2] = i0, i1, i2
-                wts[li, y, x, 0], wts[li, y, x, 1], wts[li, y, x, 2] = w0, w1, w2
-            flags[y, x] = fl
+    nseg = -(-w // WEIGHT_SEGMENT)
+    for _ in nb.prange(nthreads):
+        tprev = np.empty(nl, np.int64)
+        while True:  # row segments taken in turns: a (1, n) array of points (the GPU path's rest) is one row
+            item = _fetch_add(next_item)
+            if item >= h * nseg:
+                break
+            y, x0 = item // nseg, item % nseg * WEIGHT_SEGMENT
+            tprev[:] = -1  # each segment walks from the seed: the result does not depend on who took it
+            for x in range(x0, min(w, x0 + WEIGHT_SEGMENT)):
+                m0 = pts[y, x, 0] - center[0]
+                m1 = pts[y, x, 1] - center[1]
+                m2 = pts[y, x, 2] - center[2]
+                valid = pts[y, x, 0] == pts[y, x, 0] and pts[y, x, 2] > 0.0
+                fl = 0
+                for li in range(nl):
+                    i0, i1, i2, w0, w1, w2, f = _pixel_light(
+                        valid, m0, m1, m2, li, kinds, lvec, lnrm, lrd, fb_idx, fb_w, radius, dmin, tprev, planes,
+                        minv, nbr, tris, dirs, rel, normal, offset, seed, cube_n, boundary)
+                    fl |= f
+                    idx[li, y, x, 0], idx[li, y, x, 1], idx[li, y, x, 2] = i0, i1, i2
+                    wts[li, y, x, 0], wts[li, y, x, 1], wts[li, y, x, 2] = w0, w1, w2
+                flags[y, x] = fl
 
 
 def depth_weights(dataset, lights, pts=None):
@@ -1028,5 +1039,5 @@ def depth_weights(dataset, lights, pts=None):
                           lights["vec"], lights["nrm"], lights["rd"], lights["fb_idx"], lights["fb_w"],
                           ray_planes(tri, lights), tri.minv,
                           tri.nbr, tri.tris, tri.dirs, tri.rel, tri.normal, tri.offset, tri.seed, tri.cube_n,
-                          tri.boundary, idx, wts, flags)
+                          tri.boundary, idx, wts, flags, nb.get_num_threads(), np.zeros(1, np.int64))
     return idx, wts
