@@ -409,7 +409,7 @@ def test_no_depth_note_only_when_inside_the_mask(phong10):
     light = [PointLight(phong10.center + 0.3 * angles_to_dirs(5.0, 30.0), 1.0)]
     for cols, noted in ((slice(0, 2), False), (slice(70, 90), True)):
         ds = make_dataset(AnalyticScene(brdf="phong"), quarter_sphere_directions(10.0))
-        assert not ds.mask[:, cols].any() if not noted else ds.mask[:, cols].any()
+        assert ds.mask[:, cols].any() == noted  # the columns without depth miss the object, or not
         ds.depth[:, cols] = np.nan
         ds.__dict__.pop("points", None)
         _, info = relight(ds, light, method="depth", return_info=True)
