@@ -663,15 +663,14 @@ def _outside_run(pp, y, xo, n, step, c0, c1, c2, radius, d2min, pf, l0, l1, l2, 
         s0 = s1
     if n == 0:
         return 0, 0, 0
-    k = n
     t, slot = bnd[edge, 0], bnd[edge, 1]
     ia, ib = tris[t, (slot + 1) % 3], tris[t, (slot + 2) % 3]
     a0, a1, a2 = dirs[ia, 0], dirs[ia, 1], dirs[ia, 2]
     b0, b1, b2 = dirs[ib, 0], dirs[ib, 1], dirs[ib, 2]
     ra0, ra1, ra2 = rel[ia, 0], rel[ia, 1], rel[ia, 2]
     rb0, rb1, rb2 = rel[ib, 0], rel[ib, 1], rel[ib, 2]
-    for kk in range(k):
-        ku = np.uint64(kk)
+    for k in range(n):
+        ku = np.uint64(k)
         wa, wb = _project_edge(obuf[3, ku], obuf[4, ku], obuf[5, ku], a0, a1, a2, b0, b1, b2)  # (vectorises)
         m0, m1, m2 = obuf[0, ku], obuf[1, ku], obuf[2, ku]
         sc = obuf[6, ku] / (wa + wb)
@@ -680,8 +679,8 @@ def _outside_run(pp, y, xo, n, step, c0, c1, c2, radius, d2min, pf, l0, l1, l2, 
         p0, p1, p2 = rb0 - m0, rb1 - m1, rb2 - m2
         vb = np.float32(wb * sc * (p0 * p0 + p1 * p1 + p2 * p2))
         cw[0, ku], cw[1, ku], cw[2, ku] = va, vb, np.float32(0.0)
-    _fill_cw3(cw, cw3, g0, g1, g2, k)  # (a loop of its own: one with the float64 work above does not vectorise)
-    return k, ia, ib
+    _fill_cw3(cw, cw3, g0, g1, g2, n)  # (a loop of its own: one with the float64 work above does not vectorise)
+    return n, ia, ib
 
 
 @nb.njit(parallel=True, cache=True, error_model="numpy", fastmath=FASTMATH)
