@@ -20,15 +20,16 @@ from __future__ import annotations
 
 import numpy as np
 
+from .errors import InputError
+
 __all__ = ["TRANSFER_FUNCTIONS", "eotf_sRGB", "eotf_inverse_sRGB", "to_linear", "from_linear",
-           "validate_transfer", "SRGB8"]
+           "validate_transfer", "SRGB8", "srgb8_levels", "gray_level_difference"]
 
 TRANSFER_FUNCTIONS = ("linear", "srgb")
 
 
 def validate_transfer(name: str, where: str = "color") -> str:
     """Return ``name`` lower-cased if it is a known transfer function."""
-    from .errors import InputError
     n = str(name).lower()
     if n not in TRANSFER_FUNCTIONS:
         raise InputError(where, f"unknown transfer function {name!r}; valid: {', '.join(TRANSFER_FUNCTIONS)}")
@@ -59,3 +60,20 @@ def to_linear(v, transfer: str):
 def from_linear(L, transfer: str):
     """Encode linear light with ``transfer``."""
     return eotf_inverse_sRGB(L) if transfer == "srgb" else np.asarray(L, dtype=np.float32)
+
+
+def srgb8_levels(linear, mask):
+    """8-bit sRGB levels, unrounded, of a linear image's pixels in ``mask``: (n, C) float32 in [0, 255].
+
+    ``linear`` : (H, W, C) float, linear;  ``mask`` : (H, W) bool.  Values above 1 count as 1.
+    """
+    return np.clip(eotf_inverse_sRGB(np.minimum(linear[mask], 1.0)), 0, 1) * np.float32(255.0)
+
+
+def gray_level_difference(a, b, mask) -> float:
+    """Mean absolute difference of two linear images in 8-bit sRGB levels over ``mask`` (0 for an empty mask).
+
+    The error measure of the relighting methods (``auto``'s tolerance, the tests, the benchmarks).
+    """
+    d = np.abs(srgb8_levels(a, mask) - srgb8_levels(b, mask))
+    return float(d.mean()) if d.size else 0.0

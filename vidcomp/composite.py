@@ -16,15 +16,16 @@ import numba as nb
 import numpy as np
 
 from .colour import SRGB8, eotf_inverse_sRGB, eotf_sRGB
+import cv2
+from .shadow import P_MAX, ratio_constant
 
-__all__ = ["feather", "composite_frame", "composite_fused", "encode_u8", "decode_u8"]
+__all__ = ["feather", "composite_frame", "composite_fused", "encode_u8", "decode_u8", "ENCODE_TABLES"]
 
 FEATHER_SIGMA = 0.8  # pixels: the mask edge becomes a ~2-pixel ramp, below any visible seam
 
 
 def feather(mask, sigma: float = FEATHER_SIGMA):
     """Soft object matte: 1 inside the mask, a Gaussian ramp across its edge.  (H, W) float32."""
-    import cv2
     m = mask.astype(np.float32)
     if sigma <= 0:
         return m
@@ -83,7 +84,7 @@ def _tables(transfer):
     return codes.astype(np.float32), mids.astype(np.float32)
 
 
-_TABLES = {t: _tables(t) for t in ("srgb", "linear")}
+ENCODE_TABLES = {t: _tables(t) for t in ("srgb", "linear")}  # transfer -> (decode, thresholds)
 _BINS = 8192  # linear [0, 1] in this many bins; each bin spans under one 8-bit code (sRGB slope <= 12.92)
 
 
@@ -93,7 +94,7 @@ def _start_codes(thr):
     return np.searchsorted(thr.astype(np.float64), lo, side="left").astype(np.int32)
 
 
-_START = {t: _start_codes(_TABLES[t][1]) for t in _TABLES}
+_START = {t: _start_codes(ENCODE_TABLES[t][1]) for t in ENCODE_TABLES}
 
 
 @nb.njit(parallel=True, cache=True, error_model="numpy")
@@ -134,11 +135,10 @@ def composite_fused(frame_u8, obj, bg, noise, alpha, region, *, transfer="srgb",
     frame_u8 : (H, W, 3) uint8;  obj, bg : (H, W, 3) float32 linear (object / background relit)
     noise : float, the background's noise floor;  alpha : (H, W) float32;  region : (H, W) bool
     """
-    from .shadow import NOISE_SIGMAS, P_MAX
-    dec, thr = _TABLES[transfer]
+    dec, thr = ENCODE_TABLES[transfer]
     if out is None:
         out = np.empty_like(frame_u8)
-    k2 = np.float32((NOISE_SIGMAS * max(float(noise), 1e-12)) ** 2)
+    k2 = ratio_constant(noise)
     _fused(np.ascontiguousarray(frame_u8), np.ascontiguousarray(obj, np.float32),
            np.ascontiguousarray(bg, np.float32), np.ascontiguousarray(alpha, np.float32),
            np.ascontiguousarray(region), k2, np.float32(P_MAX), dec, thr, _START[transfer], out)

@@ -14,6 +14,9 @@ from pathlib import Path
 import numpy as np
 
 from .errors import InputError
+from .io.jsonfile import read_json
+import json
+from .io.jsonfile import read_text
 
 def _as_arrays(obj, **names):
     for key, value in names.items():
@@ -174,7 +177,6 @@ def parse_lights(entries, where: str = "lights", base_dir: Path | None = None) -
 def load_lights(path) -> list:
     """Read a lighting file (spec 3.1)."""
     path = Path(path)
-    from .io.jsonfile import read_json
     doc = read_json(path)
     if not isinstance(doc, dict) or "lights" not in doc:
         raise InputError(path, "expected an object with a 'lights' list")
@@ -184,8 +186,6 @@ def load_lights(path) -> list:
 
 def load_lights_jsonl(path) -> list:
     """Lights per frame (spec 3.2): a list, one list of lights per frame, in frame order."""
-    import json
-    from .io.jsonfile import read_text
     path = Path(path)
     lines = read_text(path).splitlines()
     frames = []

@@ -1,27 +1,47 @@
-"""The frame-by-frame compositing pipeline: source -> relight + shadow ratio -> composite -> sink.
+"""The one place vidcomp's stages are wired: source -> lights -> relight -> ratio and composite -> sink.
 
-Streaming: a decode thread keeps a bounded queue of the next frames; the
-relit object and P are recomputed only when a frame's lights differ from the
-previous frame's; memory is flat in the video's length.  Ctrl-C (or any
-stop) flushes the encoder so the output holds every finished frame and plays.
+Each command is a job here; ``vidcomp.cli`` only parses arguments into one.
+
+* :func:`composite` -- the main job.  A decode thread keeps a bounded queue
+  of the next video frames; the lights come from a lighting file or from the
+  probe stage (:class:`vidcomp.probe.ProbeStage`), frame by frame; the
+  object and background datasets are relit (once per change of the lights)
+  by the backend chosen once; the regularised ratio and the composite are
+  one pass; the sink writes each frame.  Memory is flat in the video's
+  length.  Ctrl-C stops after the current frame and flushes the encoder, so
+  the output holds every finished frame and plays.
+* :func:`relight_image` -- one relit image (``vidcomp relight``).
+* :func:`detect_lights` -- the probe's lights per frame (``vidcomp lights``).
 """
 
 from __future__ import annotations
 
-import dataclasses
+import json
 import logging
 import sys
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 
+import cv2
 import numpy as np
+import OpenImageIO as oiio
+from tqdm import tqdm
 
-from .composite import composite_fused, feather
+from .backend import make_relighter, resolve_device
+from .composite import composite_fused, decode_u8, feather
+from .dataset import decode_stack, load_dataset, match_background, pack_compressed, pack_dataset
 from .errors import InputError
-from .relight import relight
+from .io.images import WRITE_FORMATS, atomic_path, read_image, write_image
+from .io.video import Prefetcher, is_pattern, open_sink, open_source
+from .lights import DirectionalLight, PointLight, load_lights, load_lights_jsonl
+from .probe import ProbeStage, load_lens, save_lens
+from .probe.calibrate import calibrate, match_rotation
+from .relight import AUTO_TOLERANCE, METHODS
 from .shadow import active_region, estimate_noise, shadow_ratio
 
-__all__ = ["Compositor", "composite_video", "RunStats"]
+__all__ = ["Compositor", "CompositeJob", "composite", "composite_video", "RunStats", "relight_image",
+           "detect_lights", "lights_source", "calibrate_lens", "calibrate_orientation", "pack"]
 
 log = logging.getLogger("vidcomp")
 
@@ -33,31 +53,25 @@ def _lights_key(lights):
 
 
 class Compositor:
-    """Everything per dataset that frames share: matte, active region, noise floor, a one-frame cache.
+    """Everything per dataset that frames share: matte, active region, noise floor, relighters, a one-frame cache.
 
     Parameters
     ----------
     dataset, background : Dataset       object and background datasets (same camera, same lights)
     active : (H, W) bool or None        active region; computed from the datasets when None
     method : str                        relighting method (both datasets use the same)
+    tolerance : float                   auto's tolerance (8-bit gray levels)
+    device : str                        'cpu' (numpy/numba) or a torch device: the backend, chosen once
     """
 
-    def __init__(self, dataset, background, *, active=None, method="auto", tolerance=1.0, device="cpu"):
-        from .dataset.format import match_background
-        background = dataclasses.replace(background)  # a view of it: its triangulation is set below
+    def __init__(self, dataset, background, *, active=None, method="auto", tolerance=AUTO_TOLERANCE, device="cpu"):
+        # the background is relit through the object's own triangulation (its lights matched to the
+        # object's), so the two interpolate alike and their ratio has no seams
+        self.bg_of = match_background(dataset, background)  # the background image of each object light
+        background = background.relit_through(dataset, self.bg_of)
         self.ds, self.bg = dataset, background
         self.method, self.tolerance = method, tolerance
-        # background image of each object light (spec 2: matched by position, any order); the
-        # background is relit through the object's own triangulation, renumbered, so the two
-        # interpolate alike and their ratio has no seams where two triangulations would differ
-        self.bg_of = match_background(dataset, background)
-        tri = dataset.triangulation
-        rel = background.positions - tri.center
-        background.__dict__["triangulation"] = dataclasses.replace(
-            tri, tris=np.ascontiguousarray(self.bg_of[tri.tris].astype(np.int32)), rel=rel,
-            dirs=rel / np.linalg.norm(rel, axis=1, keepdims=True))
         sample = np.linspace(0, len(background.images) - 1, min(8, len(background.images))).astype(int)
-        from .dataset.format import decode_stack
         self.noise = estimate_noise(np.stack([decode_stack(background.images[self.bg_of[i]]) for i in sample]))
         mask = dataset.mask
         if mask is None:
@@ -73,17 +87,13 @@ class Compositor:
         self.recomputed = 0
         self.last_method = None
         self.notes = []
-        # backend chosen once: numpy/numba ('cpu') or torch on a GPU ('cuda'); never a silent fallback
         self.device = device
-        self._torch = None
-        if device != "cpu":
-            from .backend.torch_backend import TorchRelighter
-            self._torch = (TorchRelighter(dataset, device), TorchRelighter(self.bg, device))
+        self.relighters = (make_relighter(dataset, device=device), make_relighter(background, device=device))
+        self._dev_masks = None
 
     def _mask_from_data(self):
-        """No mask given: pixels with depth nearer than the background's, else where the object
-        dataset differs from the background under most lights (the object, not its shadows)."""
-        from .dataset.format import decode_stack
+        """No mask given: pixels where the object dataset differs from the background under most lights
+        (the object, not its shadows)."""
         n = len(self.ds.images)
         votes = np.zeros((self.ds.height, self.ds.width), np.int32)
         for i in range(n):
@@ -92,20 +102,24 @@ class Compositor:
         return votes > 0.9 * n
 
     def relit(self, lights):
-        """(relit object, relit background) for a frame's lights, reused while the lights do not change."""
+        """(relit object, relit background) for a frame's lights, reused while the lights do not change.
+
+        Backend arrays, (H, W, 3) float32 linear.
+        """
         key = _lights_key(lights)
         if key != self._key:
-            obj, info = relight(self.ds, lights, method=self.method, tolerance=self.tolerance, return_info=True)
+            r_obj, r_bg = self.relighters
+            obj, info = r_obj.relight(lights, method=self.method, tolerance=self.tolerance)
             bg_method = info.method
             if bg_method == "depth" and self.bg.points is None:
                 bg_method = "barycentric"  # the background dataset has no depth map (noted once, below)
                 if not self.notes:
                     self.notes.append("the background dataset has no depth map: it is relit with 'barycentric'")
-            bg = relight(self.bg, lights, method=bg_method)
+            bg, _ = r_bg.relight(lights, method=bg_method)
             if obj.shape[2] == 1:
-                obj = np.repeat(obj, 3, axis=2)
+                obj = _repeat3(obj)
             if bg.shape[2] == 1:
-                bg = np.repeat(bg, 3, axis=2)
+                bg = _repeat3(bg)
             self._cached = (obj, bg)
             self._key = key
             self.recomputed += 1
@@ -113,42 +127,29 @@ class Compositor:
         return self._cached
 
     def layers(self, lights):
-        """(relit object, P) for a frame's lights."""
-        obj, bg = self.relit(lights)
+        """(relit object, P) for a frame's lights, numpy."""
+        obj, bg = (self.relighters[0].to_numpy(a) for a in self.relit(lights))
         return obj, shadow_ratio(obj, bg, self.noise)
 
     def frame(self, frame_u8, lights, *, transfer="srgb"):
         """The composited frame, (H, W, 3) uint8 encoded like the input."""
-        if self._torch is not None:
-            return self._frame_torch(frame_u8, lights, transfer)
         obj, bg = self.relit(lights)
-        return composite_fused(frame_u8, obj, bg, self.noise, self.alpha, self.region, transfer=transfer)
-
-    def _frame_torch(self, frame_u8, lights, transfer):
-        import torch
-        from .backend.torch_backend import torch_composite
-        key = _lights_key(lights)
-        t_obj, t_bg = self._torch
-        if key != self._key:
-            method = self.method
-            if method == "auto":  # the choice is made by the reference path, on a sub-sampled grid
-                _, info = relight(self.ds, lights, method="auto", tolerance=self.tolerance, return_info=True)
-                method = info.method
-            bg_method = "barycentric" if method == "depth" and self.bg.points is None else method
-            obj = t_obj.relight(lights, method=method)
-            bg = t_bg.relight(lights, method=bg_method)
-            if obj.shape[2] == 1:
-                obj, bg = obj.expand(-1, -1, 3), bg.expand(-1, -1, 3)
-            self._cached = (obj.contiguous(), bg.contiguous())
-            self._key, self.last_method = key, method
-            self.recomputed += 1
-            if not hasattr(self, "_dev_masks"):
-                dev = obj.device
-                self._dev_masks = (torch.as_tensor(self.alpha, device=dev), torch.as_tensor(self.region, device=dev))
-        obj, bg = self._cached
-        alpha, region = self._dev_masks
+        if self.relighters[0].backend == "numpy":
+            return composite_fused(frame_u8, obj, bg, self.noise, self.alpha, self.region, transfer=transfer)
+        import torch  # the torch backend: ratio and composite on its device too
+        from .backend.torch import torch_composite
+        if self._dev_masks is None:
+            self._dev_masks = (torch.as_tensor(self.alpha, device=obj.device),
+                               torch.as_tensor(self.region, device=obj.device))
         f = torch.as_tensor(np.ascontiguousarray(frame_u8), device=obj.device)
-        return torch_composite(f, obj, bg, self.noise, alpha, region, transfer=transfer).cpu().numpy()
+        return torch_composite(f, obj.contiguous(), bg.contiguous(), self.noise, *self._dev_masks,
+                               transfer=transfer).cpu().numpy()
+
+
+def _repeat3(img):
+    if isinstance(img, np.ndarray):
+        return np.repeat(img, 3, axis=2)
+    return img.expand(-1, -1, 3)
 
 
 @dataclass
@@ -161,52 +162,77 @@ class RunStats:
     notes: list = field(default_factory=list)
 
 
+class _LightsFile(list):
+    """The lights of every frame from a lights.jsonl (docs/formats.md section 3.2): a list, its length known."""
+
+    @property
+    def frames(self):
+        return len(self)
+
+
+def lights_source(*, lights=None, probe=None, calib=None, probe_gain=1.0, probe_color="srgb", track=True):
+    """The lights stage: a lights.jsonl file, or a probe video detected frame by frame.
+
+    Returns an iterable of per-frame light lists with ``frames`` (the count, None while unknown).
+    """
+    if probe is None:
+        return _LightsFile(load_lights_jsonl(lights))
+    if not calib:
+        raise InputError("--probe", "needs --calib LENS.yaml")
+    return ProbeStage(probe, load_lens(calib), color=probe_color, gain=probe_gain, track=track)
+
+
 def composite_video(compositor, source, lights_per_frame, sink, *, offset=0, transfer="srgb", progress=True,
                     layers_pattern=None, start=0):
-    """Run the pipeline; returns :class:`RunStats`.
+    """The frame loop: returns :class:`RunStats`.
 
-    ``lights_per_frame[i + offset]`` lights video frame ``i``.  Frames before
-    ``start`` are skipped (``--resume``).  The sink is closed in every case: on
-    KeyboardInterrupt it keeps the frames done (a valid, playable file).
+    ``lights_per_frame`` (any iterable of per-frame light lists; its ``frames``
+    or ``len`` is used when known) lights video frame ``i`` with its entry
+    ``i + offset``.  Frames before ``start`` are skipped (``--resume``).  The
+    sink is closed in every case: on KeyboardInterrupt it keeps the frames
+    done (a valid, playable file).
     """
-    from .io.video import Prefetcher
     stats = RunStats()
+    total_lights = getattr(lights_per_frame, "frames", None)
+    if total_lights is None and hasattr(lights_per_frame, "__len__"):
+        total_lights = len(lights_per_frame)
     pre = Prefetcher(source)
     bar = None
     if progress:
-        try:
-            from tqdm import tqdm
-            total = None if source.frames is None else max(0, min(source.frames, len(lights_per_frame) - offset))
-            bar = tqdm(total=total, unit="frame", file=sys.stderr, dynamic_ncols=True, leave=False)
-        except ImportError:
-            bar = None
+        total = None if source.frames is None or total_lights is None else \
+            max(0, min(source.frames, total_lights - offset))
+        bar = tqdm(total=total, unit="frame", file=sys.stderr, dynamic_ncols=True, leave=False)
+    lights_iter = iter(lights_per_frame)
+    for _ in range(max(0, offset)):  # the first lights entries light no frame
+        if next(lights_iter, None) is None:
+            break
     t0 = time.perf_counter()
     ok = False
     try:
         for i, frame in enumerate(pre):
-            if i < start:
-                continue
             j = i + offset
             if j < 0:
                 continue
-            if j >= len(lights_per_frame):
-                stats.notes.append(f"the lights cover {len(lights_per_frame)} frames; the video has more: "
-                                   f"stopped at frame {i}")
+            lights = next(lights_iter, None)
+            if lights is None:
+                stats.notes.append(f"the lights cover {j} frames; the video has more: stopped at frame {i}")
                 break
+            if i < start:
+                continue
             if frame.shape[:2] != (compositor.ds.height, compositor.ds.width):
                 raise InputError(source.name, f"frame is {frame.shape[1]}x{frame.shape[0]}, the dataset is "
                                               f"{compositor.ds.width}x{compositor.ds.height}")
-            out = compositor.frame(frame, lights_per_frame[j], transfer=transfer)
+            out = compositor.frame(frame, lights, transfer=transfer)
             sink.write(out)
             if layers_pattern:
-                _write_layers(layers_pattern % i, compositor, lights_per_frame[j], out, transfer)
+                _write_layers(layers_pattern % i, compositor, lights, out, transfer)
             stats.frames += 1
             if bar is not None:
                 bar.update(1)
         else:
-            if source.frames is not None and len(lights_per_frame) - offset > stats.frames + start:
+            if source.frames is not None and total_lights is not None and total_lights - offset > stats.frames + start:
                 stats.notes.append(f"the video ended after {stats.frames + start} frames; the lights cover "
-                                   f"{len(lights_per_frame) - offset}")
+                                   f"{total_lights - offset}")
         ok = True
     except KeyboardInterrupt:
         stats.interrupted = True
@@ -224,9 +250,6 @@ def composite_video(compositor, source, lights_per_frame, sink, *, offset=0, tra
 
 def _write_layers(path, compositor, lights, out_u8, transfer):
     """Multi-layer EXR for Nuke/Blender: composite, object, P, matte, active region (linear, 32-bit float)."""
-    import OpenImageIO as oiio
-    from .composite import decode_u8
-    from .io.images import atomic_path
     obj, P = compositor.layers(lights)
     comp = decode_u8(out_u8, transfer)
     h, w = comp.shape[:2]
@@ -247,3 +270,186 @@ def _write_layers(path, compositor, lights, out_u8, transfer):
         if not (o and o.open(str(tmp), spec) and o.write_image(pix)):
             raise OSError(f"{path}: cannot write EXR layers ({oiio.geterror()})")
         o.close()
+
+
+@dataclass
+class CompositeJob:
+    """What ``vidcomp composite`` does (docs/formats.md section 5); see :func:`composite`."""
+    dataset: str
+    video: str
+    output: str
+    lights: str | None = None
+    probe: str | None = None
+    calib: str | None = None
+    probe_gain: float = 1.0
+    probe_color: str = "srgb"
+    active_region: str | None = None
+    method: str = "auto"
+    tolerance: float = AUTO_TOLERANCE
+    video_color: str = "srgb"
+    offset: int = 0
+    device: str = "cpu"
+    crf: int = 18
+    exr_layers: str | None = None
+    resume: bool = False
+    progress: bool = True
+
+
+def composite(job: CompositeJob):
+    """Run a composite job: returns (RunStats, Compositor)."""
+    if job.resume and not is_pattern(job.output):
+        raise InputError(job.output, "--resume needs an image-sequence output (out/%04d.png)")
+    if job.method not in METHODS:
+        raise InputError("--method", f"unknown method {job.method!r}; valid: {', '.join(METHODS)}")
+    device = resolve_device(job.device)
+    stage = lights_source(lights=job.lights, probe=job.probe, calib=job.calib, probe_gain=job.probe_gain,
+                          probe_color=job.probe_color)
+    ds = load_dataset(job.dataset)
+    if ds.background is None:
+        raise InputError(Path(job.dataset) / "dataset.json", "has no 'background' dataset: compositing needs one")
+    bg = load_dataset(ds.background)
+    active = None
+    if job.active_region:
+        a = read_image(job.active_region, raw=True)
+        if a.shape[:2] != (ds.height, ds.width):
+            raise InputError(job.active_region, f"is {a.shape[1]}x{a.shape[0]}, the dataset is {ds.width}x{ds.height}")
+        active = a.max(axis=2) > 0
+    source = open_source(job.video)
+    if (source.width, source.height) != (ds.width, ds.height):
+        source.close()
+        raise InputError(job.video, f"video is {source.width}x{source.height}, the dataset is {ds.width}x{ds.height}")
+    probe_fps = getattr(stage, "fps", None)
+    if probe_fps and not is_pattern(job.video) and abs(float(source.fps) - probe_fps) > 1e-3 * probe_fps:
+        log.warning("%s runs at %.3f frames/s, the probe %s at %.3f: frames are paired by index (--offset %d)",
+                    job.video, float(source.fps), job.probe, probe_fps, job.offset)
+    if source.frames is not None and stage.frames is not None and source.frames != stage.frames - job.offset:
+        log.warning("%s has %d frames, %s lights %d (offset %d): compositing the frames both cover",
+                    job.video, source.frames, job.lights, stage.frames, job.offset)
+    start = 0
+    if job.resume:
+        while Path(job.output % start).is_file():
+            start += 1
+        log.info("resuming at frame %d", start)
+    comp = Compositor(ds, bg, active=active, method=job.method, tolerance=job.tolerance, device=device)
+    sink = open_sink(job.output, ds.width, ds.height, source.fps, crf=job.crf, start=start)
+    stats = composite_video(comp, source, stage, sink, offset=job.offset, transfer=job.video_color,
+                            progress=job.progress, layers_pattern=job.exr_layers, start=start)
+    return stats, comp
+
+
+def relight_image(dataset, lights, output, *, method="auto", tolerance=AUTO_TOLERANCE, device="cpu",
+                  compressed=False, flags=None):
+    """``vidcomp relight``: relight a dataset under a lighting file and write the image (and its flags).
+
+    Returns (RelightInfo, load seconds, relight seconds).
+    """
+    out = Path(output)
+    if out.suffix.lower() not in WRITE_FORMATS:
+        raise InputError(out, f"unknown output format {out.suffix or '(none)'}; valid: {', '.join(WRITE_FORMATS)}")
+    if flags and Path(flags).suffix.lower() not in (".png", ".tif", ".tiff"):
+        raise InputError(flags, "flags image must be .png or .tif")
+    if not (tolerance >= 0):
+        raise InputError("--tolerance", f"must be a non-negative number, got {tolerance}")
+    light_list = load_lights(lights)
+    device = resolve_device(device)
+    t0 = time.perf_counter()
+    ds = load_dataset(dataset, compressed=compressed)
+    if compressed and METHODS.get(method) is not None and METHODS[method].needs_depth:
+        raise InputError("--compressed", "the depth method needs the full images (use nearest or barycentric)")
+    t1 = time.perf_counter()
+    r = make_relighter(ds, device=device)
+    img, info = r.relight(light_list, method=method, tolerance=tolerance)
+    img = r.to_numpy(img)
+    t2 = time.perf_counter()
+    for note in info.notes:
+        log.info("%s", note)
+    write_image(out, img)
+    if flags:
+        f = info.flags if info.flags is not None else np.zeros((ds.height, ds.width), np.uint8)
+        write_image(flags, f.astype(np.float32) / 255.0, pixel_format="uint8", transfer="linear")
+    log.info("%s: %dx%d, method %s, %d lights; load %.2f s, relight %.3f s", out, ds.width, ds.height,
+             info.method, len(info.light_outside), t1 - t0, t2 - t1)
+    return info
+
+
+def detect_lights(probe, calib, output, *, gain=1.0, color="srgb", track=True):
+    """``vidcomp lights``: the probe's lights per frame into a lights.jsonl (docs/formats.md section 3.2)."""
+    t0 = time.perf_counter()
+    stage = ProbeStage(probe, load_lens(calib), color=color, gain=gain, track=track)
+    lines, n = [], 0
+    for i, dets, _ in stage.detections():
+        lines.append(json.dumps({"frame": i, "lights": [d.to_json(gain) for d in dets]}))
+        n += len(dets)
+    with atomic_path(output) as tmp:
+        tmp.write_text("\n".join(lines) + "\n")
+    log.info("%s: %d frames, %d lights (%.1f per frame), %.1f ms per frame", output, len(lines), n,
+             n / len(lines), 1e3 * (time.perf_counter() - t0) / len(lines))
+    return len(lines)
+
+
+def calibrate_lens(images, output, *, model="fisheye", board=(9, 6), square=0.03):
+    """``vidcomp calibrate``: a lens calibration from checkerboard images, written to ``output``."""
+    grays = []
+    for p in images:
+        img = cv2.imread(p, cv2.IMREAD_GRAYSCALE)
+        if img is None:
+            raise InputError(p, "cannot read image")
+        grays.append(img)
+    res = calibrate(grays, images, model=model, board=board, square=square)
+    for name, why in res.skipped.items():
+        log.warning("%s: skipped: %s", name, why)
+    for name, e in res.per_view.items():
+        log.info("%s: %.3f px", name, e)
+    save_lens(output, res.lens, extra={"rms_px": res.rms, "views_used": len(res.per_view)})
+    log.info("%s: %s model, RMS reprojection error %.3f px over %d views (%d skipped)", output, model,
+             res.rms, len(res.per_view), len(res.skipped))
+    return res
+
+
+def calibrate_orientation(calib, probe, known, *, output=None, center=None, color="srgb"):
+    """``vidcomp calibrate-orientation``: fit the lens's R from lights at known directions, write the lens."""
+    lens = load_lens(calib)
+    lens.R = np.eye(3)  # detect in the probe's own frame
+    truth = load_lights_jsonl(known)
+    pairs_p, pairs_s = [], []
+    for i, dets, _ in ProbeStage(probe, lens, color=color, track=False).detections():
+        if i >= len(truth):
+            break
+        dirs = []
+        for light in truth[i]:
+            if isinstance(light, DirectionalLight):
+                dirs.append(light.direction)
+            elif isinstance(light, PointLight):
+                if center is None:
+                    raise InputError(known, "point lights need --center (the object's centre)")
+                v = light.position - np.asarray(center)
+                dirs.append(v / np.linalg.norm(v))
+        if not dirs:
+            continue
+        if len(dets) < len(dirs):
+            raise InputError(probe, f"frame {i}: {len(dets)} lights detected, {len(dirs)} known")
+        if len(dirs) > 6:
+            raise InputError(known, f"frame {i}: at most 6 known lights per frame (matching is exhaustive)")
+        pairs_p.append([d.direction for d in dets[:len(dirs)]])
+        pairs_s.append(dirs)
+    if not pairs_p:
+        raise InputError(known, "no frame with known lights")
+    R, res = match_rotation(pairs_p, pairs_s, known)
+    lens = load_lens(calib)
+    lens.R = R
+    save_lens(output or calib, lens)
+    log.info("%s: R fitted from %d lights, residual mean %.3f deg, max %.3f deg", output or calib,
+             len(res), res.mean(), res.max())
+    return R, res
+
+
+def pack(dataset, *, bits=16, compress=None):
+    """``vidcomp pack``: the packed store (and, with ``compress`` = K, a K-component PCA) of a dataset."""
+    t0 = time.perf_counter()
+    path = pack_dataset(dataset, bits=bits)
+    log.info("%s: packed in %.1f s", path, time.perf_counter() - t0)
+    if compress is not None:
+        p = pack_compressed(load_dataset(dataset), compress)
+        full = (path / "images.npy").stat().st_size
+        log.info("%s: %d components, %.1f%% of the packed images", p, compress, 100 * p.stat().st_size / full)
+    return path

@@ -20,8 +20,10 @@ nothing (``I_obj == I_bg``), and is then clamped to ``[0, P_MAX]``.
 from __future__ import annotations
 
 import numpy as np
+import cv2
+from .dataset.stack import decode_stack
 
-__all__ = ["shadow_ratio", "estimate_noise", "P_MAX", "NOISE_SIGMAS", "active_region"]
+__all__ = ["shadow_ratio", "ratio_constant", "estimate_noise", "P_MAX", "NOISE_SIGMAS", "active_region"]
 
 # A real surface can brighten a scene point by interreflection several times
 # over only where the scene point is already dark relative to the object's
@@ -51,6 +53,11 @@ def estimate_noise(images) -> float:
     return float(1.4826 * np.median(np.abs(lap)) / np.sqrt(20.0))
 
 
+def ratio_constant(noise: float) -> np.float32:
+    """The regulariser ``k^2 = (NOISE_SIGMAS * noise)^2`` of the ratio (every backend's), float32."""
+    return np.float32((NOISE_SIGMAS * max(float(noise), 1e-12)) ** 2)
+
+
 def shadow_ratio(i_obj, i_bg, noise: float, *, out=None):
     """Regularised ``P = I_obj / I_bg`` (see the module notes).
 
@@ -65,7 +72,7 @@ def shadow_ratio(i_obj, i_bg, noise: float, *, out=None):
     -------
     P : (H, W, C) float32, in [0, P_MAX], finite
     """
-    k2 = np.float32((NOISE_SIGMAS * max(float(noise), 1e-12)) ** 2)
+    k2 = ratio_constant(noise)
     a = np.asarray(i_obj, np.float32)
     b = np.asarray(i_bg, np.float32)
     p = np.multiply(a, b, out=out)
@@ -97,8 +104,6 @@ def active_region(obj_images, bg_images, noise: float, *, mask=None, dilate: int
     -------
     (H, W) bool
     """
-    import cv2
-    from .dataset.format import decode_stack
     n, h, w = obj_images.shape[:3]
     votes = np.zeros((h, w), np.int32)
     thr = NOISE_SIGMAS * noise / (2.0 * np.sqrt(np.pi) * blur)

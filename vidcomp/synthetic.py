@@ -18,6 +18,7 @@ import numpy as np
 
 from .dataset.format import Dataset, backproject
 from .lights import PointLight
+from pathlib import Path
 
 __all__ = ["AnalyticScene", "quarter_sphere_directions", "angles_to_dirs", "make_dataset"]
 
@@ -138,6 +139,5 @@ def make_dataset(scene: AnalyticScene, dirs, *, with_depth: bool = True) -> Data
     positions = scene.center + scene.light_radius * dirs
     images = np.stack([scene.radiance(PointLight(p, np.ones(1))) for p in positions])
     depth, _, on = scene.geometry()
-    from pathlib import Path
     return Dataset(Path("<analytic>"), scene.width, scene.height, scene.K, scene.center, scene.light_radius,
                    False, positions, images, depth if with_depth else None, on, None, [])

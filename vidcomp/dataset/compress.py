@@ -21,6 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .stack import decode_stack
+
 __all__ = ["PCAImages", "pca_fit"]
 
 
@@ -73,7 +75,6 @@ def pca_fit(images, k: int, *, chunk_pixels: int = 1 << 16) -> PCAImages:
     -------
     PCAImages
     """
-    from .format import decode_stack
     n, h, w, c = images.shape
     if not 1 <= k < n:
         raise ValueError(f"k must be in 1..{n - 1}, got {k}")

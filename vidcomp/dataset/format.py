@@ -6,6 +6,7 @@ distinct, paths stay inside the directory, images are linear float.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import os
@@ -15,9 +16,15 @@ from pathlib import Path
 
 import numpy as np
 
+from scipy.spatial import cKDTree
+
 from ..colour import to_linear, validate_transfer
 from ..errors import InputError
+from ..io.images import read_image
 from ..io.jsonfile import read_json
+from ..relight.triangulation import triangulate_lights
+from .stack import decode_stack
+from .store import open_compressed, open_pack
 
 __all__ = ["Dataset", "load_dataset", "fit_sphere", "match_background", "DATASET_FORMAT", "DUPLICATE_TOLERANCE_M",
            "BACKGROUND_TOLERANCE_M"]
@@ -67,6 +74,8 @@ class Dataset:
     background: Path | None = None
     image_paths: list = field(default_factory=list)
     compressed: object = None  # PCAImages: the fixed-distance methods relight from it (compress.py)
+    color: str = "linear"      # the transfer function of the files' values (spec 2); images are linear
+    light_surface: object = field(default=None, repr=False)  # a LightTriangulation to use instead of the own
 
     @property
     def channels(self) -> int:
@@ -74,8 +83,19 @@ class Dataset:
 
     @cached_property
     def triangulation(self):
-        from ..relight.triangulation import triangulate_lights
+        """The light surface: :attr:`light_surface` when set, else the triangulation of :attr:`positions`."""
+        if self.light_surface is not None:
+            return self.light_surface
         return triangulate_lights(self.positions, self.center, self.radius)
+
+    def relit_through(self, dataset, order) -> "Dataset":
+        """This dataset (a background) relit through ``dataset``'s triangulation, its light ``order[i]``
+        matched to ``dataset``'s light ``i`` (:func:`match_background`).
+
+        Both datasets then interpolate alike and their ratio has no seams where
+        two triangulations would differ (:meth:`LightTriangulation.renumbered`).
+        """
+        return dataclasses.replace(self, light_surface=dataset.triangulation.renumbered(order, self.positions))
 
     @cached_property
     def points(self):
@@ -100,12 +120,6 @@ class Dataset:
     def image(self, i) -> np.ndarray:
         """Dataset image ``i`` as (H, W, C) float32, linear."""
         return decode_stack(self.images[i])
-
-
-def decode_stack(a) -> np.ndarray:
-    """Images of a stack as float32 (float16 bits stored as uint16 are decoded)."""
-    a = np.asarray(a)
-    return a.view(np.float16).astype(np.float32) if a.dtype == np.uint16 else a.astype(np.float32, copy=False)
 
 
 def backproject(depth, K) -> np.ndarray:
@@ -275,9 +289,8 @@ def load_dataset(path, *, images: bool = True, use_pack: bool = True, compressed
     if images:
         stack = _load_images(root, image_paths, height, width, color, use_pack)
     ds = Dataset(root, width, height, K, center, float(radius), fitted, positions, stack, depth, mask,
-                 background, image_paths)
+                 background, image_paths, color=color)
     if compressed:
-        from .store import open_compressed
         ds.compressed = open_compressed(root, image_paths)
         if ds.compressed is None:
             raise InputError(root, "no up-to-date compressed store: run 'vidcomp pack --compress pca:K' first")
@@ -290,7 +303,6 @@ def load_dataset(path, *, images: bool = True, use_pack: bool = True, compressed
 
 
 def _check_duplicates(positions, where):
-    from scipy.spatial import cKDTree
     pairs = cKDTree(positions).query_pairs(DUPLICATE_TOLERANCE_M)
     if pairs:
         i, j = sorted(min(pairs))
@@ -299,7 +311,6 @@ def _check_duplicates(positions, where):
 
 
 def _read_single(path, height, width, what):
-    from ..io.images import read_image
     img = read_image(path, raw=True)
     if img.shape[:2] != (height, width):
         raise InputError(path, f"{what} is {img.shape[1]}x{img.shape[0]}, dataset is {width}x{height}")
@@ -307,8 +318,6 @@ def _read_single(path, height, width, what):
 
 
 def _load_images(root, image_paths, height, width, color, use_pack):
-    from ..io.images import read_image
-    from .store import open_pack
     if use_pack:
         packed = open_pack(root, image_paths)
         if packed is not None:
@@ -342,7 +351,6 @@ def match_background(dataset: Dataset, background: Dataset) -> np.ndarray:
     datasets must also share the camera (size).  Raises InputError naming the
     background's dataset.json and the first light that has no match.
     """
-    from scipy.spatial import cKDTree
     where = background.root / "dataset.json"
     if (background.width, background.height) != (dataset.width, dataset.height):
         raise InputError(where, f"is {background.width}x{background.height}, the object dataset is "

@@ -30,78 +30,17 @@ from pathlib import Path
 
 import numpy as np
 
-from ..colour import SRGB8, to_linear
+from ..colour import to_linear
 from ..errors import InputError
+from ..io.images import atomic_path, read_image
+from .compress import PCAImages, pca_fit
+from .stack import F16_MAX, Stack8, encode8
 
-__all__ = ["pack_dataset", "open_pack", "pack_compressed", "open_compressed", "Stack8", "encode8", "PACK_DIR",
-           "F16_MAX"]
+__all__ = ["pack_dataset", "open_pack", "pack_compressed", "open_compressed", "PACK_DIR"]
 
 log = logging.getLogger("vidcomp")
 PACK_DIR = "vidcomp.pack"
-F16_MAX = 65504.0
 _MANIFEST_FORMAT = "vidcomp.pack/1"
-
-
-_SRGB8_EDGES = (SRGB8[:-1] + SRGB8[1:]) / 2  # linear value where the nearest code changes
-
-
-class Stack8:
-    """An 8-bit image stack: ``codes[i]`` are sRGB codes of image ``i`` divided by ``scale[i]``.
-
-    Indexing it (``stack[i]``, ``stack[a:b]``) gives linear float32 images, as a
-    float stack would; the kernels read ``codes`` and decode through ``lut``
-    ((N, 256) float32, row ``i`` = ``scale[i]`` x the sRGB decode table).
-
-    codes : (N, H, W, C) uint8, possibly memory-mapped;  scale : (N,) float32
-    """
-
-    def __init__(self, codes, scale):
-        self.codes = codes
-        self.scale = np.asarray(scale, np.float32)
-        self.lut = np.ascontiguousarray(self.scale[:, None] * SRGB8[None, :], dtype=np.float32)
-
-    shape = property(lambda self: self.codes.shape)
-    ndim = 4
-    nbytes = property(lambda self: self.codes.nbytes)
-    itemsize = 1
-
-    @classmethod
-    def encode(cls, images):
-        """A Stack8 of a stack in memory (any stack type: float16 bits are decoded), image by image
-        (see :func:`encode8`)."""
-        from .format import decode_stack
-        enc = [encode8(decode_stack(images[i])) for i in range(len(images))]
-        return cls(np.stack([c for c, _ in enc]), np.array([s for _, s in enc], np.float32))
-
-    def __len__(self):
-        return len(self.codes)
-
-    def __getitem__(self, key):
-        key = key if isinstance(key, tuple) else (key,)
-        rows = np.arange(len(self.codes))[key[0]]
-        codes = self.codes[key]
-        if np.ndim(rows) == 0:
-            return self.lut[rows][codes]
-        out = np.empty(codes.shape, np.float32)
-        for j, r in enumerate(rows):
-            out[j] = self.lut[r][codes[j]]
-        return out
-
-    def __array__(self, dtype=None, copy=None):
-        a = self[:]
-        return a if dtype is None else a.astype(dtype)
-
-
-def encode8(img):
-    """(H, W, C) linear float -> (8-bit sRGB codes of ``img / scale``, scale); scale is the image's peak.
-
-    Each value gets the code whose decoded value is nearest in linear light.
-    Negative values (black-level noise) become code 0.
-    """
-    peak = float(np.max(img)) if img.size else 0.0
-    scale = peak if peak > 0.0 else 1.0
-    codes = np.searchsorted(_SRGB8_EDGES, np.asarray(img, np.float32) / np.float32(scale)).astype(np.uint8)
-    return codes, np.float32(scale)
 
 
 def _manifest_entries(root: Path, image_paths):
@@ -139,19 +78,17 @@ def open_pack(root: Path, image_paths):
     return Stack8(images, scale)
 
 
-def pack_dataset(path, *, bits=16, progress=None) -> Path:
+def pack_dataset(ds, *, bits=16, progress=None) -> Path:
     """Write the packed store of a dataset (atomically); returns its directory.
 
+    ds : Dataset, as :func:`vidcomp.dataset.load_dataset` reads it (``images=False`` is enough: the
+    images are read from ``ds.image_paths`` one at a time, so packing needs memory for one image only).
     bits : 16 (float16; float32 where a value exceeds float16's range) or 8
-    (:class:`Stack8` codes and ``scale.npy``).  Images are read one at a time,
-    so packing needs memory for one image only.
+    (:class:`Stack8` codes and ``scale.npy``).
     """
-    from ..io.images import read_image
-    from .format import load_dataset
     if bits not in (8, 16):
         raise InputError("--bits", f"must be 8 or 16, got {bits}")
-    ds = load_dataset(path, images=False)
-    color = json.loads((ds.root / "dataset.json").read_text()).get("color", "linear")
+    color = ds.color
     final = ds.root / PACK_DIR
     tmp = Path(tempfile.mkdtemp(prefix=".vidcomp.pack.", dir=ds.root))
     try:
@@ -205,12 +142,8 @@ def pack_dataset(path, *, bits=16, progress=None) -> Path:
     return final
 
 
-def pack_compressed(path, k: int) -> Path:
-    """Write ``DATASET/vidcomp.pack/pca.npz``: a k-component PCA of the images (see compress.py)."""
-    from ..io.images import atomic_path
-    from .compress import pca_fit
-    from .format import load_dataset
-    ds = load_dataset(path)
+def pack_compressed(ds, k: int) -> Path:
+    """Write ``DATASET/vidcomp.pack/pca.npz``: a k-component PCA of a loaded dataset's images (compress.py)."""
     if not 1 <= k < len(ds.positions):
         raise InputError("--compress", f"pca:K needs 1 <= K < {len(ds.positions)} (the number of lights), got {k}")
     pca = pca_fit(ds.images, k)
@@ -226,7 +159,6 @@ def pack_compressed(path, k: int) -> Path:
 
 def open_compressed(root: Path, image_paths):
     """The PCA written by ``vidcomp pack --compress`` if present and up to date, else None."""
-    from .compress import PCAImages
     p = Path(root) / PACK_DIR / "pca.npz"
     if not p.is_file():
         return None

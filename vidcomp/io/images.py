@@ -14,6 +14,7 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
+import OpenImageIO as oiio
 
 from ..colour import eotf_inverse_sRGB, to_linear
 from ..errors import InputError
@@ -35,7 +36,6 @@ WRITE_FORMATS = {
 
 
 def _oiio():
-    import OpenImageIO as oiio  # imported lazily: it is heavy and only I/O needs it
     return oiio
 
 

@@ -15,15 +15,18 @@ pipeline decodes them to linear light once.
 from __future__ import annotations
 
 import os
+import queue
 import re
 import threading
 from dataclasses import dataclass
 from fractions import Fraction
 from pathlib import Path
 
+import av
 import numpy as np
 
 from ..errors import InputError
+from .images import read_image, write_image
 
 __all__ = ["open_source", "open_sink", "VideoSource", "is_pattern", "LIVE_PREFIXES"]
 
@@ -77,7 +80,6 @@ def open_source(spec: str) -> VideoSource:
     spec = str(spec)
     if is_pattern(spec):
         return _open_sequence(spec)
-    import av
     live = spec.startswith(LIVE_PREFIXES) or spec.startswith("/dev/video") or spec.isdigit() or spec == "-"
     options = {}
     fmt = None
@@ -112,8 +114,8 @@ def open_source(spec: str) -> VideoSource:
                        None if live else frames, live, gen(), container.close)
 
 
-def _open_sequence(pattern):
-    from .images import read_image
+def sequence_files(pattern) -> list:
+    """The files of an image sequence (a printf pattern), numbered from 0 or from 1, in order."""
     files = []
     i = 0
     while True:
@@ -127,6 +129,11 @@ def _open_sequence(pattern):
         i += 1
     if not files:
         raise InputError(pattern, "image sequence has no frames (tried frame 0 and 1)")
+    return files
+
+
+def _open_sequence(pattern):
+    files = sequence_files(pattern)
     first = read_image(files[0], raw=True)
     h, w = first.shape[:2]
 
@@ -145,7 +152,6 @@ class _VideoSink:
     """H.264 (libx264, yuv420p, BT.709 tagged) into a temporary file renamed on close."""
 
     def __init__(self, path: Path, width, height, fps, crf):
-        import av
         self.path = path
         self.tmp = path.with_name(f".{path.stem}.part{path.suffix}")
         self.container = av.open(str(self.tmp), "w")
@@ -164,7 +170,6 @@ class _VideoSink:
         self.count = 0
 
     def write(self, frame_u8):
-        import av
         f = av.VideoFrame.from_ndarray(np.ascontiguousarray(frame_u8), format="rgb24")
         f = f.reformat(format="yuv420p", dst_colorspace=1, dst_color_range=1)
         for pkt in self.stream.encode(f):
@@ -190,7 +195,6 @@ class _SequenceSink:
         self.count = start
 
     def write(self, frame_u8):
-        from .images import write_image
         # the frames hold encoded values already: written as they are, bit for bit
         write_image(self.pattern % self.count, frame_u8.astype(np.float32) / 255.0, pixel_format="uint8",
                     transfer="linear")
@@ -226,7 +230,6 @@ class Prefetcher:
     """
 
     def __init__(self, source: VideoSource, depth: int = 4):
-        import queue
         self.source = source
         self.q = queue.Queue(maxsize=depth)
         self.dropped = 0
@@ -238,7 +241,6 @@ class Prefetcher:
     _END = object()
 
     def _run(self):
-        import queue
         try:
             for frame in self.source:
                 if self._stop.is_set():

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import cv2
 
 __all__ = ["board_image", "board_poses"]
 
@@ -15,7 +16,6 @@ def board_image(lens, rvec, tvec, board=(9, 6), square=0.03, ss=2):
     The board's origin is its first inner corner, x along the columns, y along
     the rows (OpenCV's object-point convention); ``ss`` x ``ss`` supersampling.
     """
-    import cv2
     w, h = lens.size
     u, v = np.meshgrid((np.arange(w * ss) + 0.5) / ss - 0.5, (np.arange(h * ss) + 0.5) / ss - 0.5)
     d = lens.unproject(np.stack([u, v], -1))
@@ -37,7 +37,6 @@ def board_image(lens, rvec, tvec, board=(9, 6), square=0.03, ss=2):
 
 def board_poses(n, rng, *, max_off_axis=1.2, board=(9, 6), square=0.03):
     """``n`` (rvec, tvec) poses of the board around the lens, up to ``max_off_axis`` radians off its axis."""
-    import cv2
     out = []
     half = np.array([(board[0] - 1) * square / 2, (board[1] - 1) * square / 2, 0])
     for _ in range(n):

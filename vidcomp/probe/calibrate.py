@@ -17,7 +17,9 @@ Wahba problem, solved by SVD: Kabsch).
 
 from __future__ import annotations
 
+import itertools
 import logging
+import math
 import re
 from dataclasses import dataclass
 
@@ -25,6 +27,7 @@ import numpy as np
 
 from ..errors import InputError
 from .lens import Lens
+import cv2
 
 __all__ = ["find_corners", "calibrate", "fit_rotation", "CalibrationResult", "MIN_VIEWS"]
 
@@ -42,7 +45,6 @@ class CalibrationResult:
 
 def find_corners(gray_u8, board):
     """Inner-corner pixels (M, 2) of a ``board = (cols, rows)`` checkerboard, refined to sub-pixel, or None."""
-    import cv2
     flags = cv2.CALIB_CB_ADAPTIVE_THRESH | cv2.CALIB_CB_NORMALIZE_IMAGE
     ok, corners = cv2.findChessboardCorners(gray_u8, board, flags=flags)
     if not ok:
@@ -67,7 +69,6 @@ def calibrate(images, names, *, model="fisheye", board=(9, 6), square=0.03) -> C
     names : list of str, for messages
     model : 'fisheye' or 'omnidir';  board : (cols, rows) inner corners;  square : metres
     """
-    import cv2
     h, w = images[0].shape[:2]
     obj = np.zeros((board[0] * board[1], 3), np.float64)
     obj[:, :2] = np.mgrid[0:board[0], 0:board[1]].T.reshape(-1, 2) * square
@@ -104,7 +105,6 @@ def _bad_view(msg, n):
 
 
 def _run(model, obj, views, size):
-    import cv2
     crit = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 200, 1e-10)
     w, h = size
     if model == "fisheye":
@@ -162,3 +162,25 @@ def fit_rotation(probe_dirs, scene_dirs, weights=None):
     R = U @ np.diag([1, 1, d]) @ Vt
     res = np.degrees(np.arccos(np.clip(np.sum((a @ R.T) * b, 1), -1, 1)))
     return R, res
+
+
+def match_rotation(pairs_probe, pairs_scene, where):
+    """R from per-frame detections matched to known directions: the permutation per frame with the smallest
+    mean residual (exhaustive; ``where`` names the known lights in errors).  Returns (R, residuals in degrees)."""
+    n_perms = int(np.prod([math.factorial(len(f)) for f in pairs_probe], dtype=float))
+    if n_perms > 5000:
+        raise InputError(where, f"{n_perms} ways to match the detections to the known lights: "
+                                "use fewer lights per frame (one or two) and more frames")
+    best = None
+    b = np.concatenate([np.asarray(t) for t in pairs_scene])
+    for perms in itertools.product(*[list(itertools.permutations(range(len(f)))) for f in pairs_probe]):
+        a = np.concatenate([np.asarray(f)[list(pm)] for f, pm in zip(pairs_probe, perms)])
+        try:
+            R, res = fit_rotation(a, b)
+        except ValueError:
+            continue
+        if best is None or res.mean() < best[1].mean():
+            best = (R, res)
+    if best is None:
+        raise InputError(where, "the known directions are all parallel: R is not determined")
+    return best

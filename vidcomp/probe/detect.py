@@ -32,6 +32,8 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+import cv2
+from skimage.segmentation import watershed
 
 __all__ = ["Detection", "LightDetector"]
 
@@ -90,6 +92,10 @@ class LightDetector:
     saturation: float = 0.995
     _maps: dict = field(default_factory=dict, repr=False)
 
+    def inside(self, h, w):
+        """(H, W) bool: the pixels of an H x W frame the detector looks at (inside the image circle)."""
+        return self._prepare(h, w)["inside"]
+
     def _prepare(self, h, w):
         if "dirs" in self._maps:
             return self._maps
@@ -120,8 +126,6 @@ class LightDetector:
         -------
         list of Detection (directions in the scene frame), brightest first
         """
-        import cv2
-        from skimage.segmentation import watershed
         h, w = frame.shape[:2]
         m = self._prepare(h, w)
         inside = m["inside"]

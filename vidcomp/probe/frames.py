@@ -7,9 +7,10 @@ import os
 import numpy as np
 
 from ..colour import eotf_sRGB
-from ..errors import InputError
+from ..io.images import read_image
+from ..io.video import is_pattern, open_source, sequence_files
 
-__all__ = ["probe_frames", "probe_fps"]
+__all__ = ["probe_frames"]
 
 _FLOAT_EXT = (".exr", ".hdr", ".tif", ".tiff", ".pfm")
 _IMAGE_EXT = _FLOAT_EXT + (".png", ".jpg", ".jpeg", ".bmp")
@@ -22,8 +23,6 @@ def probe_frames(spec: str, *, color: str = "srgb"):
     8-bit sources are decoded with ``color`` and their pixels at 255 are clipped.
     Returns (iterator, (width, height), fps or None).
     """
-    from ..io.images import read_image
-    from ..io.video import is_pattern, open_source
     spec = str(spec)
     ext = os.path.splitext(spec)[1].lower()
     if not is_pattern(spec) and ext in _IMAGE_EXT:
@@ -34,14 +33,7 @@ def probe_frames(spec: str, *, color: str = "srgb"):
             yield _decode(img, floaty, color)
         return one(), (img.shape[1], img.shape[0]), None
     if is_pattern(spec) and ext in _FLOAT_EXT:
-        files = []
-        i = 0
-        while os.path.isfile(spec % i) or (i == 0 and os.path.isfile(spec % 1)):
-            if os.path.isfile(spec % i):
-                files.append(spec % i)
-            i += 1
-        if not files:
-            raise InputError(spec, "image sequence has no frames")
+        files = sequence_files(spec)
         first = read_image(files[0], raw=True)
 
         def seq():
@@ -67,16 +59,3 @@ def _decode(img, floaty, color, clipped=None):
         clipped = np.any(img >= 254.5 / 255.0, axis=2)
     lin = eotf_sRGB(img) if color == "srgb" else img.astype(np.float32)
     return lin, clipped
-
-
-def probe_fps(spec: str):
-    """The probe's frame rate, or None for images and image sequences (no rate of their own)."""
-    from ..io.video import is_pattern, open_source
-    spec = str(spec)
-    if is_pattern(spec) or os.path.splitext(spec)[1].lower() in _IMAGE_EXT:
-        return None
-    src = open_source(spec)
-    try:
-        return float(src.fps)
-    finally:
-        src.close()

@@ -34,6 +34,9 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
+import cv2
+from ..io.jsonfile import read_text
+from ..io.images import atomic_path
 
 __all__ = ["Lens", "load_lens", "save_lens", "MODELS"]
 
@@ -181,8 +184,6 @@ def _undistort_radtan(a, b, D, iters=30):
 
 def load_lens(path) -> Lens:
     """Read a lens calibration (spec 4); accepts what OpenCV writes and reads."""
-    import cv2
-    from ..io.jsonfile import read_text
     path = Path(path)
     text = read_text(path)
     text = re.sub(r"^%YAML[ :]1\.\d", "%YAML:1.0", text.lstrip(), count=1)
@@ -240,8 +241,6 @@ def load_lens(path) -> Lens:
 
 def save_lens(path, lens: Lens, *, extra: dict | None = None) -> None:
     """Write the spec's YAML (section 4), atomically, readable by cv2.FileStorage."""
-    import cv2
-    from ..io.images import atomic_path
     path = Path(path)
     with atomic_path(path) as tmp:
         fs = cv2.FileStorage(str(tmp), cv2.FILE_STORAGE_WRITE | cv2.FILE_STORAGE_FORMAT_YAML)

@@ -21,6 +21,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.optimize import linear_sum_assignment
 
 __all__ = ["LightTracker"]
 
@@ -61,7 +62,6 @@ class LightTracker:
 
     def update(self, detections) -> list:
         """The frame's lights: smoothed, with stable ``ident``; held tracks included."""
-        from scipy.optimize import linear_sum_assignment
         dt = 1.0 / self.fps
         matched = {}
         if self.tracks and detections:

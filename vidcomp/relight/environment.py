@@ -19,13 +19,13 @@ import os
 import numpy as np
 
 from ..errors import InputError
+from ..io.images import read_image
+from ..probe.lens import load_lens
 
 __all__ = ["environment_coefficients"]
 
 
 def _probe_radiance(light):
-    from ..io.images import read_image
-    from ..probe import load_lens
     lens = load_lens(light.calib)
     img = read_image(light.image)  # float files linear, 8-bit sRGB (spec 4)
     if (img.shape[1], img.shape[0]) != tuple(lens.size):
@@ -36,16 +36,16 @@ def _probe_radiance(light):
     return lens, img[..., :3].astype(np.float64)
 
 
-def environment_coefficients(dataset, light, cout):
+def environment_coefficients(tri, light, cout, cache):
     """(idx (K,), coef (K, cout), outside_fraction) for one environment light.
 
-    The fraction is the share of the map's energy whose direction lies outside
-    the sampled region (projected onto its edge, as for any light).
+    ``tri`` is the dataset's LightTriangulation; ``cache`` a dict that keeps each
+    map's reduction (keyed by the files and their times).  The fraction is the
+    share of the map's energy whose direction lies outside the sampled region
+    (projected onto its edge, as for any light).
     """
-    tri = dataset.triangulation
     key = (os.fspath(light.image), os.stat(light.image).st_mtime_ns, os.fspath(light.calib),
            os.stat(light.calib).st_mtime_ns)
-    cache = dataset.__dict__.setdefault("_env_cache", {})
     if key not in cache:
         lens, rad = _probe_radiance(light)
         h, w = rad.shape[:2]

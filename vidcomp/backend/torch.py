@@ -1,16 +1,16 @@
-"""The torch backend: datasets resident on the device, superposition, shadow ratio and compositing there.
+"""The torch backend: datasets resident on the device, superposition, the depth method, compositing there.
 
-Same pictures as the numpy path (``tests/backend``): superposition is the
+Same pictures as the numpy backend (``tests/backend``): superposition is the
 same weighted sum of the same float16 images, the ratio the same formula,
 and the 8-bit encode the same exact threshold count (``torch.searchsorted``
 on the encoded-midpoint thresholds).  The depth method's geometry runs
-on the device too: the ray test of a triangle is affine in the surface point
+on the device too: the ray test of a facet is affine in the surface point
 (:func:`vidcomp.relight.kernels.ray_planes`), so each pixel tests a fixed set
-of candidates at once instead of walking: the triangles sharing a corner with
+of candidates at once instead of walking: the facets sharing a corner with
 the cube-map seed of the ray's sphere point.  Pixels none of them holds (the
 ray leaves the sampled region and is projected, the light is clamped, no
-depth, or the hit lies beyond the candidates) are few; their weights come
-from the CPU kernel, so the result is exact either way.
+depth, or the hit lies beyond the candidates) are few; their weights and
+flags come from the CPU kernel, so the result is exact either way.
 
 Torch code follows its input's device; tensors are created on ``device`` once.
 """
@@ -18,26 +18,29 @@ Torch code follows its input's device; tensors are created on ``device`` once.
 from __future__ import annotations
 
 import numpy as np
+import torch
+
+from ..composite import ENCODE_TABLES
+from ..relight.kernels import depth_weights, ray_planes
+from ..relight.relighter import Relighter
+from ..shadow import P_MAX, ratio_constant
 
 __all__ = ["TorchRelighter", "torch_composite"]
 
 
-def _torch():
-    import torch
-    return torch
-
-
-class TorchRelighter:
-    """A dataset's images on a torch device.
+class TorchRelighter(Relighter):
+    """A dataset's images on a torch device; relights there (:class:`vidcomp.relight.Relighter`).
 
     Parameters
     ----------
     dataset : Dataset
-    device : str, 'cpu' or 'cuda' (torch device names)
+    device : str, a torch device name ('cuda', 'cuda:1', 'cpu')
     """
 
-    def __init__(self, dataset, device="cpu"):
-        torch = _torch()
+    backend = "torch"
+
+    def __init__(self, dataset, device="cuda"):
+        super().__init__(dataset)
         self.device = torch.device(device)
         self.lut = None  # 8-bit stores stay 8-bit on the device, decoded per image through their tables
         if hasattr(dataset.images, "lut"):
@@ -51,12 +54,10 @@ class TorchRelighter:
             if float(np.abs(imgs).max()) <= 65504.0:
                 t = t.half()
         self.stack = t.to(self.device)
-        self.dataset = dataset
-        self.notes = []
+        self.cpu_pixels = 0  # pixel-lights the CPU kernel settled, last depth call
 
     def superpose(self, idx, coef):
         """``sum_j coef[j] * images[idx[j]]`` on the device: (H, W, Cout) float32 tensor."""
-        torch = _torch()
         idx_t = torch.as_tensor(np.asarray(idx, np.int64), device=self.device)
         c = torch.as_tensor(np.asarray(coef, np.float32), device=self.device)  # (K, Cout)
         imgs = self._values(idx_t, self.stack.index_select(0, idx_t))        # (K, H, W, Cin)
@@ -64,29 +65,24 @@ class TorchRelighter:
             return torch.einsum("kc,khwc->hwc", c, imgs)
         return torch.einsum("kc,khw->hwc", c, imgs[..., 0])
 
+    def zeros(self, channels: int):
+        return torch.zeros((self.dataset.height, self.dataset.width, channels), device=self.device)
+
+    def to_numpy(self, image) -> np.ndarray:
+        return image.cpu().numpy()
+
     def _values(self, images, stored):
         """Stored values (any shape, first axis matching ``images``, the image index of each) as float32."""
         if self.lut is None:
             return stored.float()
         return self.lut[images.reshape((-1,) + (1,) * (stored.dim() - 1)), stored.long()]
 
-    def relight(self, lights, *, method="barycentric"):
-        """Relight on the device: (H, W, C) float32 tensor (same weights as :func:`vidcomp.relight`)."""
-        from ..relight.methods import _fixed, _light_arrays, _output_channels, expand_lights
+    def depth(self, lights):
+        """The depth method on the device: ((H, W, C) float32 tensor, (H, W) uint8 flags, numpy)."""
         ds = self.dataset
-        pts = expand_lights(ds, lights)
-        cout = _output_channels(ds, pts)
-        torch = _torch()
-        if not pts:
-            return torch.zeros((ds.height, ds.width, cout), device=self.device)
-        la = _light_arrays(ds, pts, cout)
-        if method in ("nearest", "barycentric"):
-            idx, coef = _fixed(ds, la, method)
-            return self.superpose(idx, coef)
-        if method != "depth":
-            raise ValueError(f"torch backend: method {method!r} (auto is resolved by the caller)")
-        idx_t, w_t = self.depth_geometry(la)
-        inten = torch.as_tensor(la["inten"], device=self.device)  # (L, Cout)
+        idx_t, w_t, flags = self.depth_geometry(lights)
+        cout = lights.inten.shape[1]
+        inten = torch.as_tensor(lights.inten, device=self.device)  # (L, Cout)
         h, wd = ds.height, ds.width
         out = torch.zeros((h, wd, cout), device=self.device)
         flat = self.stack.reshape(len(self.stack), h * wd, -1)
@@ -98,7 +94,7 @@ class TorchRelighter:
                 vals = self._values(corner, flat[corner, pix]).reshape(h, wd, -1)
                 acc = acc + w_t[li, ..., k:k + 1] * vals
             out += acc * inten[li] if acc.shape[2] == cout else acc[..., :1] * inten[li]
-        return out
+        return out, flags
 
     # elements of the (pixels, candidates, 4, 4) block of ray tests evaluated at once
     BLOCK_ELEMENTS = 2 ** 24
@@ -106,7 +102,6 @@ class TorchRelighter:
     def _geometry_arrays(self):
         """Surface points, validity, corners, positions, seeds and candidate rings, on the device (once)."""
         if not hasattr(self, "_geometry"):
-            torch = _torch()
             ds, dev = self.dataset, self.device
             tri = ds.triangulation
             pts = ds.points.reshape(-1, 3).astype(np.float64)
@@ -116,31 +111,30 @@ class TorchRelighter:
                 tri.seed.astype(np.int64), _corner_rings(tri.tris)))
         return self._geometry
 
-    def depth_geometry(self, la):
-        """Depth-method corners and weights on the device: idx (L, H, W, 3) int64, w (L, H, W, 3) float32.
+    def depth_geometry(self, lights):
+        """Depth-method corners and weights on the device, and the flags.
 
-        The same triangles and weights as :func:`vidcomp.relight.kernels.depth_weights` (float64, the same
+        Returns idx (L, H, W, 3) int64 and w (L, H, W, 3) float32 tensors, flags (H, W) uint8 (numpy): the
+        same facets, weights and flags as :func:`vidcomp.relight.kernels.depth_weights` (float64, the same
         inside test); pixels that none of their candidates holds get theirs from that CPU kernel.
         """
-        torch = _torch()
-        from ..relight.kernels import depth_weights, ray_planes
-        from ..relight.methods import MIN_DISTANCE_FRACTION
         ds = self.dataset
         tri = ds.triangulation
         dev, f64 = self.device, torch.float64
         m, valid, tris, rel, seed, rings = self._geometry_arrays()
-        planes = torch.as_tensor(ray_planes(tri, la), device=dev)       # (L, T, 4, 4)
+        planes = torch.as_tensor(ray_planes(tri, lights), device=dev)   # (L, T, 4, 4)
         npx, nk = m.shape[0], rings.shape[1]
-        d2min = (MIN_DISTANCE_FRACTION * tri.radius) ** 2
-        nl = len(la["kinds"])
+        d2min = lights.dmin ** 2
+        nl = len(lights.kinds)
+        flags = np.zeros(npx, np.uint8)
         idx = torch.empty((nl, npx, 3), dtype=torch.int64, device=dev)
         wts = torch.empty((nl, npx, 3), dtype=torch.float32, device=dev)
         block = max(1, self.BLOCK_ELEMENTS // (16 * nk))
         self.cpu_pixels = 0  # pixel-lights the CPU kernel settled, last call
         for li in range(nl):
-            point = la["kinds"][li] == 0
-            lv = torch.as_tensor(la["vec"][li], dtype=f64, device=dev)
-            nrm = la["nrm"][li]
+            point = lights.kinds[li] == 0
+            lv = torch.as_tensor(lights.vec[li], dtype=f64, device=dev)
+            nrm = lights.nrm[li]
             rests = []  # pixels the candidates do not settle
             for a in range(0, npx, block):
                 mb = m[a:a + block]
@@ -150,7 +144,7 @@ class TorchRelighter:
                 b = (mb * u).sum(-1)
                 disc = (b * b - ((mb * mb).sum(-1) - tri.radius ** 2)).clamp(min=0.0)
                 q = mb + (disc.sqrt() - b)[:, None] * u                      # the ray's sphere point
-                cand = rings[seed[_cube_cells(torch, q, tri.cube_n)]]           # (P, K)
+                cand = rings[seed[_cube_cells(q, tri.cube_n)]]                  # (P, K)
                 pl = planes[li][cand]                                           # (P, K, 4, 4)
                 v = torch.einsum("pkrc,pc->pkr", pl[..., :3], mb) + pl[..., 3]  # (P, K, 4)
                 w3, k = v[..., :3], v[..., 3]
@@ -161,10 +155,11 @@ class TorchRelighter:
                 first = inside.to(torch.uint8).argmax(-1)
                 t = cand.gather(1, first[:, None])[:, 0]
                 w = w3.gather(1, first[:, None, None].expand(-1, 1, 3))[:, 0].clamp(min=0.0)
-                denom = dd if point else torch.full_like(dd, float(la["rd"][li]) ** 2)
-                sc = 1.0 / (w.sum(-1) * denom).clamp(min=1e-300)
+                denom = dd if point else torch.full_like(dd, float(lights.rd[li]) ** 2)
+                emit = 1.0
                 if np.any(nrm != 0.0):
-                    sc = sc * 4.0 * (-(d @ torch.as_tensor(nrm, dtype=f64, device=dev))).clamp(min=0.0) / dd.sqrt()
+                    emit = _emission(-(d @ torch.as_tensor(nrm, dtype=f64, device=dev)) / dd.sqrt())
+                sc = _light_weight(w.sum(-1), denom, emit)
                 corners = tris[t]                                                          # (P, 3)
                 dist2 = ((rel[corners] - mb[:, None, :]) ** 2).sum(-1)
                 idx[li, a:a + block] = corners
@@ -174,12 +169,12 @@ class TorchRelighter:
             self.cpu_pixels += len(rest)
             if len(rest):  # one CPU kernel call per light: projection, clamping, no depth, hits beyond the candidates
                 r = rest.cpu().numpy()
-                sub = {key: val[li:li + 1] for key, val in la.items()}  # every entry is per light
-                ci, cw = depth_weights(ds, sub, ds.points.reshape(1, -1, 3)[:, r])
+                ci, cw, cf = depth_weights(tri.geometry, lights.select(li), ds.points.reshape(1, -1, 3)[:, r])
+                flags[r] |= cf[0]
                 idx[li, rest] = torch.as_tensor(ci[0, 0].astype(np.int64), device=dev)
                 wts[li, rest] = torch.as_tensor(cw[0, 0], device=dev)
         h, wd = ds.height, ds.width
-        return idx.reshape(-1, h, wd, 3), wts.reshape(-1, h, wd, 3)
+        return idx.reshape(-1, h, wd, 3), wts.reshape(-1, h, wd, 3), flags.reshape(h, wd)
 
 
 def _corner_rings(tris):
@@ -196,8 +191,18 @@ def _corner_rings(tris):
     return np.array([r + [r[0]] * (k - len(r)) for r in rings], np.int64)
 
 
-def _cube_cells(torch, q, n):
-    """:func:`vidcomp.relight.triangulation._cell_index` for (P, 3) directions, on their device."""
+def _emission(cosine):
+    """A Lambertian emitter's factor at ``cosine`` from its normal: 4 max(0, cos) (:mod:`vidcomp.relight.lightset`)."""
+    return 4.0 * cosine.clamp(min=0.0)
+
+
+def _light_weight(wsum, denom, emit):
+    """The novel light's weight ``emit / (wsum * denom)`` (the kernels' :func:`light_weight`), guarded against 0."""
+    return emit / (wsum * denom).clamp(min=1e-300)
+
+
+def _cube_cells(q, n):
+    """The kernels' cube-map cell index for (P, 3) directions, on their device."""
     a = q.abs()
     axis = a.argmax(-1)                           # first maximum: x, then y, then z, as the CPU walk decides
     rows = torch.arange(len(q), device=q.device)
@@ -216,12 +221,9 @@ def torch_composite(frame_u8, obj, bg, noise, alpha, region, *, transfer="srgb")
     frame_u8 : (H, W, 3) uint8 tensor;  obj, bg : (H, W, 3) float32 tensors;  alpha : (H, W) float32;
     region : (H, W) bool.  Returns a (H, W, 3) uint8 tensor on the same device.
     """
-    torch = _torch()
-    from ..composite import _TABLES
-    from ..shadow import NOISE_SIGMAS, P_MAX
     dev = obj.device
-    dec, thr = (torch.as_tensor(t, device=dev) for t in _TABLES[transfer])
-    k2 = float((NOISE_SIGMAS * max(float(noise), 1e-12)) ** 2)
+    dec, thr = (torch.as_tensor(t, device=dev) for t in ENCODE_TABLES[transfer])
+    k2 = float(ratio_constant(noise))
     p = ((obj * bg + k2) / (bg * bg + k2)).clamp_(0.0, P_MAX)
     a = alpha[..., None]
     f = dec[frame_u8.long()]
