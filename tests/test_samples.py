@@ -63,7 +63,7 @@ def test_auto_reports_its_choice(statue):
 def test_auto_lands_within_its_tolerance_on_every_pixel(statue, name, tolerance):
     """auto decides on every 4th pixel; its promise holds on all of them.  The first three cases
     overshot (by up to 3%) before auto kept its estimate 3 standard errors below the tolerance."""
-    from vidcomp.relight.methods import _gray_levels
+    from vidcomp.colour import gray_level_difference as _gray_levels
     lights, _ = _case(name)
     img, info = vc.relight(statue, lights, method="auto", tolerance=tolerance, return_info=True)
     assert _gray_levels(img, vc.relight(statue, lights, method="depth"), statue.mask) <= tolerance

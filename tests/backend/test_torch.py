@@ -8,7 +8,7 @@ torch = pytest.importorskip("torch")
 import vidcomp as vc  # noqa: E402
 from conftest import SAMPLE  # noqa: E402
 from vidcomp.backend import resolve_device  # noqa: E402
-from vidcomp.backend.torch_backend import TorchRelighter, torch_composite  # noqa: E402
+from vidcomp.backend.torch import TorchRelighter, torch_composite  # noqa: E402
 from vidcomp.composite import composite_fused  # noqa: E402
 from vidcomp.lights import load_lights_jsonl  # noqa: E402
 from vidcomp.io.video import open_source  # noqa: E402
@@ -28,7 +28,7 @@ def statue():
 def test_relight_matches_numpy(statue, device, method):
     lights = vc.load_lights(SAMPLE / "truth" / "near_1.json") + vc.load_lights(SAMPLE / "truth" / "several.json")
     ref = vc.relight(statue, lights, method=method)
-    got = TorchRelighter(statue, device).relight(lights, method=method).cpu().numpy()
+    got = TorchRelighter(statue, device).relight(lights, method=method)[0].cpu().numpy()
     assert np.allclose(got, ref, rtol=REL, atol=REL * ref.max())
 
 
@@ -36,13 +36,13 @@ def test_relight_matches_numpy(statue, device, method):
 @pytest.mark.parametrize("method", ["barycentric", "depth"])
 def test_8bit_store_stays_8bit_and_matches_numpy(statue, device, method):
     import dataclasses
-    from vidcomp.dataset.store import Stack8
+    from vidcomp.dataset.stack import Stack8
     ds8 = dataclasses.replace(statue, images=Stack8.encode(statue.images))
     lights = vc.load_lights(SAMPLE / "truth" / "near_1.json")
     ref = vc.relight(ds8, lights, method=method)
     r = TorchRelighter(ds8, device)
     assert r.stack.dtype == torch.uint8
-    got = r.relight(lights, method=method).cpu().numpy()
+    got = r.relight(lights, method=method)[0].cpu().numpy()
     assert np.allclose(got, ref, rtol=REL, atol=REL * ref.max())
 
 
@@ -80,7 +80,7 @@ def test_compositor_on_torch_matches_numpy():
     frames = list(open_source(str(SAMPLE / "video" / "frames" / "%04d.png")))
     ref = Compositor(ds, bg, method="barycentric")
     got = Compositor(ds, bg, method="barycentric", device="cpu")
-    got._torch = (TorchRelighter(ds, "cpu"), TorchRelighter(got.bg, "cpu"))   # torch on the CPU build
+    got.relighters = (TorchRelighter(ds, "cpu"), TorchRelighter(got.bg, "cpu"))   # torch on the CPU build
     for i in (0, 12):
         a, b = ref.frame(frames[i], lights[i]), got.frame(frames[i], lights[i])
         assert np.abs(a.astype(int) - b.astype(int)).max() <= 1 and np.mean(a != b) < 0.01
@@ -93,7 +93,7 @@ def test_depth_geometry_on_the_device_matches_the_cpu_kernel(device, phong10, ph
     CPU path projects those pixels) and pixels without depth."""
     import copy
     from vidcomp.relight.kernels import depth_weights
-    from vidcomp.relight.methods import _light_arrays, expand_lights
+    from vidcomp.relight.lightset import expand_lights, light_set
     from vidcomp.synthetic import angles_to_dirs
     c, r = phong_scene.center, phong_scene.light_radius
     lights = [vc.PointLight(c + 0.3 * r * angles_to_dirs(12.0, 40.0), 1.0),
@@ -107,12 +107,12 @@ def test_depth_geometry_on_the_device_matches_the_cpu_kernel(device, phong10, ph
     pts = phong10.points.copy()
     pts[10:14, 20:60] = np.nan
     ds.__dict__["points"] = pts
-    la = _light_arrays(ds, expand_lights(ds, lights), 1)
-    ref_i, ref_w = depth_weights(ds, la)
-    got_i, got_w = (t.cpu().numpy() for t in TorchRelighter(ds, device).depth_geometry(la))
+    la = light_set(ds.triangulation, expand_lights(ds.triangulation, lights), 1)
+    ref_i, ref_w, _ = depth_weights(ds.triangulation.geometry, la, ds.points)
+    got_i, got_w = (t.cpu().numpy() for t in TorchRelighter(ds, device).depth_geometry(la)[:2])
     same = (got_i == ref_i).all(-1)
     assert same.mean() > 0.999                      # ties on shared edges may name the neighbour
     assert np.allclose(got_w[same], ref_w[same], rtol=1e-5, atol=1e-6 * ref_w.max())
     ref = vc.relight(ds, lights, method="depth")
-    got = TorchRelighter(ds, device).relight(lights, method="depth").cpu().numpy()
+    got = TorchRelighter(ds, device).relight(lights, method="depth")[0].cpu().numpy()
     assert np.allclose(got, ref, rtol=REL, atol=REL * ref.max())

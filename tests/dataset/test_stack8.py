@@ -10,7 +10,7 @@ import vidcomp as vc
 from vidcomp import InputError, PointLight, load_dataset, pack_dataset
 from vidcomp.colour import SRGB8
 from vidcomp.dataset.compress import pca_fit
-from vidcomp.dataset.store import Stack8, encode8
+from vidcomp.dataset.stack import Stack8, encode8
 from vidcomp.relight.kernels import depth_relight, superpose, superpose_sub
 
 
@@ -63,12 +63,11 @@ def test_kernels_read_the_decoded_values(phong10):
     coef = np.array([[0.5], [1.25], [2.0]], np.float32)
     assert np.allclose(superpose(s, idx, coef), superpose(dec, idx, coef), rtol=1e-6, atol=1e-7)
     assert np.allclose(superpose_sub(s, idx, coef, 3), superpose_sub(dec, idx, coef, 3), rtol=1e-6, atol=1e-7)
-    from vidcomp.relight.methods import MIN_DISTANCE_FRACTION, _light_arrays, expand_lights
-    lights = expand_lights(phong10, [PointLight(phong10.center + phong10.radius * np.array([0.3, -0.5, -0.4]), 2.0)])
-    la = _light_arrays(phong10, lights, 1)
-    dmin = MIN_DISTANCE_FRACTION * phong10.radius
-    a, fa = depth_relight(s, phong10.points, phong10.triangulation, la, dmin=dmin)
-    b, fb = depth_relight(dec, phong10.points, phong10.triangulation, la, dmin=dmin)
+    from vidcomp.relight.lightset import expand_lights, light_set
+    lights = expand_lights(phong10.triangulation, [PointLight(phong10.center + phong10.radius * np.array([0.3, -0.5, -0.4]), 2.0)])
+    la = light_set(phong10.triangulation, lights, 1)
+    a, fa = depth_relight(s, phong10.points, phong10.triangulation.geometry, la)
+    b, fb = depth_relight(dec, phong10.points, phong10.triangulation.geometry, la)
     assert np.array_equal(fa, fb) and np.allclose(a, b, rtol=1e-5, atol=1e-6 * b.max())
 
 

@@ -230,13 +230,13 @@ def test_depth_does_not_depend_on_pixel_order(phong10, phong_scene):
 def test_depth_subsampled_is_the_full_picture_subsampled(phong10, phong_scene):
     """auto evaluates depth on every 4th pixel; those pixels must be exactly the full picture's."""
     from vidcomp.relight.kernels import depth_relight
-    from vidcomp.relight.methods import MIN_DISTANCE_FRACTION, _light_arrays, expand_lights
+    from vidcomp.relight.lightset import MIN_DISTANCE_FRACTION, expand_lights, light_set
     lights = [PointLight(phong_scene.center + 0.3 * phong_scene.light_radius * angles_to_dirs(12.0, 40.0), 1.0),
               PointLight(phong_scene.center + phong_scene.light_radius * angles_to_dirs(0.0, -60.0), 1.0)]
-    la = _light_arrays(phong10, expand_lights(phong10, lights), 1)
+    la = light_set(phong10.triangulation, expand_lights(phong10.triangulation, lights), 1)
     tri = phong10.triangulation
-    full, ff = depth_relight(phong10.images, phong10.points, tri, la, dmin=MIN_DISTANCE_FRACTION * tri.radius)
-    sub, fs = depth_relight(phong10.images, phong10.points, tri, la, step=4, dmin=MIN_DISTANCE_FRACTION * tri.radius)
+    full, ff = depth_relight(phong10.images, phong10.points, tri.geometry, la)
+    sub, fs = depth_relight(phong10.images, phong10.points, tri.geometry, la, step=4)
     assert np.allclose(sub, full[::4, ::4], rtol=EXACT_REL, atol=EXACT_REL * full.max())
     assert np.array_equal(fs, ff[::4, ::4])
 
@@ -245,15 +245,16 @@ def test_depth_subsampled_is_the_full_picture_subsampled(phong10, phong_scene):
 def test_superposition_subsampled_is_the_full_picture_subsampled(phong10, phong_scene, packed):
     """auto's candidates read only every 4th pixel; those must be the full picture's pixels."""
     import copy
-    from vidcomp.relight.methods import _light_arrays, _run, expand_lights
+    from vidcomp.relight.lightset import expand_lights, light_set
+    from vidcomp.relight.relighter import _sampled
     ds = copy.copy(phong10)
     if packed:
         ds.images = phong10.images.astype(np.float16).view(np.uint16)
     lights = [PointLight(phong_scene.center + phong_scene.light_radius * angles_to_dirs(12.0, 40.0), [1.0, 0.5, 2.0])]
-    la = _light_arrays(ds, expand_lights(ds, lights), 3)   # a grey dataset under an RGB light
+    la = light_set(ds.triangulation, expand_lights(ds.triangulation, lights), 3)   # a grey dataset under an RGB light
     for method in ("nearest", "barycentric"):
-        full, _ = _run(ds, la, method)
-        sub, _ = _run(ds, la, method, step=4)
+        full = _sampled(ds, la, method, 1)
+        sub = _sampled(ds, la, method, 4)
         assert np.allclose(sub, full[::4, ::4], rtol=EXACT_REL, atol=EXACT_REL * full.max())
 
 
@@ -277,13 +278,13 @@ def test_outside_shortcut_gives_the_walks_picture(phong10):
     import dataclasses
 
     from vidcomp.relight.kernels import depth_relight
-    from vidcomp.relight.methods import _light_arrays, expand_lights
+    from vidcomp.relight.lightset import expand_lights, light_set
     tri = phong10.triangulation
     b = tri.boundary
-    walk = dataclasses.replace(tri, boundary=(b[0], b[1], b[2], np.full_like(b[3], -1.0), b[4]))
-    la = _light_arrays(phong10, expand_lights(phong10, [PointLight(phong10.center + [0.05, -0.1, 0.15], 1.0)]), 3)
-    a, fa = depth_relight(phong10.images, phong10.points, tri, la, dmin=0.006)
-    c, fc = depth_relight(phong10.images, phong10.points, walk, la, dmin=0.006)
+    walk = dataclasses.replace(tri, boundary=b._replace(cm2=np.full_like(b.cm2, -1.0)))
+    la = light_set(phong10.triangulation, expand_lights(phong10.triangulation, [PointLight(phong10.center + [0.05, -0.1, 0.15], 1.0)]), 3)
+    a, fa = depth_relight(phong10.images, phong10.points, tri.geometry, la._replace(dmin=0.006))
+    c, fc = depth_relight(phong10.images, phong10.points, walk.geometry, la._replace(dmin=0.006))
     assert np.mean(fa & OUTSIDE != 0) > 0.2
     assert np.allclose(a, c, rtol=EXACT_REL, atol=EXACT_REL * a.max()) and np.array_equal(fa, fc)
 
@@ -297,8 +298,8 @@ def test_outside_runs_give_the_per_pixel_picture(phong10, rgb):
     import copy
 
     from vidcomp.relight.kernels import depth_relight, depth_weights
-    from vidcomp.relight.methods import MIN_DISTANCE_FRACTION, _light_arrays, expand_lights
-    from vidcomp.relight.triangulation import _cell_index_many
+    from vidcomp.relight.lightset import MIN_DISTANCE_FRACTION, expand_lights, light_set
+    from vidcomp.relight.kernels import cell_index_many as _cell_index_many
     ds = copy.copy(phong10)
     if rgb:  # three channels: the runs are gathered contiguously
         ds.images = np.ascontiguousarray(phong10.images * np.array([1.0, 0.6, 0.3], np.float32))
@@ -309,19 +310,19 @@ def test_outside_runs_give_the_per_pixel_picture(phong10, rgb):
     kinds = np.zeros(2, np.int64)
     crossings = 0
     for light in lights:
-        la = _light_arrays(ds, expand_lights(ds, [light]), 3)
-        out, flags = depth_relight(ds.images, ds.points, tri, la, dmin=MIN_DISTANCE_FRACTION * tri.radius)
-        idx, w = depth_weights(ds, la)
+        la = light_set(ds.triangulation, expand_lights(ds.triangulation, [light]), 3)
+        out, flags = depth_relight(ds.images, ds.points, tri.geometry, la)
+        idx, w, _ = depth_weights(tri.geometry, la, ds.points)
         img = ds.images.transpose(1, 2, 0, 3)  # (H, W, N, C)
         ref = sum(w[0, ..., k, None] * np.take_along_axis(img, idx[0, ..., k, None, None].astype(np.int64), 2)[:, :, 0]
-                  for k in range(3)) * la["inten"][0]
+                  for k in range(3)) * la.inten[0]
         assert np.allclose(out, ref, rtol=EXACT_REL, atol=EXACT_REL * ref.max())
         out_px = (flags & OUTSIDE != 0).ravel()
         if isinstance(light, PointLight):
             d = light.position - ds.center - m
             u = d / np.linalg.norm(d, axis=1, keepdims=True)
         else:
-            u = np.broadcast_to(la["vec"][0], m.shape)
+            u = np.broadcast_to(la.vec[0], m.shape)
         b = np.sum(m * u, 1)
         q = m + (-b + np.sqrt(np.maximum(b * b - np.sum(m * m, 1) + tri.radius ** 2, 0)))[:, None] * u
         cells = _cell_index_many(q, tri.cube_n)
@@ -346,21 +347,22 @@ def test_depth_picture_does_not_depend_on_the_row_bands(phong10, phong_scene, mo
     and a pixel the run does not reach is projected by the scalar path, equal to a few ulps)."""
     import numba
     from vidcomp.relight import kernels
-    from vidcomp.relight.methods import MIN_DISTANCE_FRACTION, _light_arrays, expand_lights
+    from vidcomp.relight.kernels import _rows
+    from vidcomp.relight.lightset import MIN_DISTANCE_FRACTION, expand_lights, light_set
     lights = [PointLight(phong_scene.center + 0.3 * phong_scene.light_radius * angles_to_dirs(12.0, 40.0), 1.0),
               PointLight(phong10.center + [0.05, -0.1, 0.15], 1.0)]  # a near light and one behind the surface
-    la = _light_arrays(phong10, expand_lights(phong10, lights), 3)
+    la = light_set(phong10.triangulation, expand_lights(phong10.triangulation, lights), 3)
     tri = phong10.triangulation
 
     def run():
-        return kernels.depth_relight(phong10.images, phong10.points, tri, la, dmin=MIN_DISTANCE_FRACTION * tri.radius)
+        return kernels.depth_relight(phong10.images, phong10.points, tri.geometry, la)
     ref, fref = run()
     threads = numba.get_num_threads()
     try:
         for nthreads in sorted({1, threads}):
             numba.set_num_threads(nthreads)
             for rows in (1, 7, phong10.height):
-                monkeypatch.setattr(kernels, "_band_rows", lambda _, rows=rows: rows)
+                monkeypatch.setattr(_rows, "band_rows", lambda _, rows=rows: rows)
                 out, fl = run()
                 assert np.allclose(out, ref, rtol=EXACT_REL, atol=EXACT_REL * ref.max()), (nthreads, rows)
                 assert np.array_equal(fl, fref), (nthreads, rows)
@@ -373,7 +375,8 @@ def test_band_counter_hands_out_each_value_once():
     or skipped (a plain load, add and store would lose updates between two threads)."""
     import numba
 
-    from vidcomp.relight.kernels import _band_rows, _fetch_add
+    from vidcomp.relight.kernels._compile import fetch_add as _fetch_add
+    from vidcomp.relight.kernels._rows import band_rows as _band_rows
 
     @numba.njit(parallel=True)
     def take(counter, got, per_thread):
@@ -426,18 +429,18 @@ def test_depth_weights_of_any_points_array_are_the_images(phong10, phong_scene):
     import numba
 
     from vidcomp.relight.kernels import depth_weights
-    from vidcomp.relight.methods import _light_arrays, expand_lights
+    from vidcomp.relight.lightset import expand_lights, light_set
     lights = [PointLight(phong_scene.center + 0.3 * phong_scene.light_radius * angles_to_dirs(12.0, 40.0), 1.0),
               PointLight(phong10.center + [0.05, -0.1, 0.15], 1.0)]  # a near light and one behind the surface
-    la = _light_arrays(phong10, expand_lights(phong10, lights), 3)
-    ref_i, ref_w = depth_weights(phong10, la)
+    la = light_set(phong10.triangulation, expand_lights(phong10.triangulation, lights), 3)
+    ref_i, ref_w, _ = depth_weights(phong10.triangulation.geometry, la, phong10.points)
     nl, h, w = ref_i.shape[:3]
     threads = numba.get_num_threads()
     try:
         for nthreads in sorted({1, threads}):
             numba.set_num_threads(nthreads)
             for pts in (phong10.points, phong10.points.reshape(1, -1, 3), phong10.points.reshape(-1, 1, 3)):
-                i, wt = (a.reshape(nl, h, w, 3) for a in depth_weights(phong10, la, pts))
+                i, wt = (a.reshape(nl, h, w, 3) for a in depth_weights(phong10.triangulation.geometry, la, pts)[:2])
                 same = (i == ref_i).all(-1)
                 assert same.mean() > 0.999, (nthreads, pts.shape)
                 assert np.allclose(wt[same], ref_w[same], rtol=1e-6, atol=1e-7 * ref_w.max()), (nthreads, pts.shape)

@@ -104,7 +104,7 @@ def test_surely_outside_cells_see_no_facet():
     # in such cells, intersected with every facet by brute force.
     d = quarter_sphere_directions(10.0)
     tri = triangulate_lights(C + 0.6 * d, C, 0.6)
-    from vidcomp.relight.triangulation import _cell_index_many
+    from vidcomp.relight.kernels import cell_index_many as _cell_index_many
     cm2 = tri.boundary[3]
     assert np.mean(cm2 > 0) > 0.5
     rng = np.random.default_rng(2)
