@@ -26,7 +26,7 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
 
 import vidcomp as vc  # noqa: E402
-from vidcomp.relight.methods import _gray_levels  # noqa: E402
+from vidcomp.colour import gray_level_difference as _gray_levels  # noqa: E402
 from vidcomp.synthetic import AnalyticScene, angles_to_dirs, make_dataset, quarter_sphere_directions  # noqa: E402
 
 

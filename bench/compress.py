@@ -22,7 +22,7 @@ from conftest import SAMPLE, gray_levels  # noqa: E402
 
 import vidcomp as vc  # noqa: E402
 from vidcomp.dataset.compress import pca_fit  # noqa: E402
-from vidcomp.dataset.store import Stack8  # noqa: E402
+from vidcomp.dataset.stack import Stack8  # noqa: E402
 
 
 def main():

@@ -22,7 +22,7 @@ import numpy as np
 from _common import machine
 from relight_speed import bench_lights, build
 
-from vidcomp.relight.methods import _light_arrays, expand_lights
+from vidcomp.relight.lightset import expand_lights, light_set
 
 
 def device_timer(torch, device):
@@ -51,7 +51,7 @@ def main():
     args = ap.parse_args()
     import torch
 
-    from vidcomp.backend.torch_backend import TorchRelighter, torch_composite
+    from vidcomp.backend.torch import TorchRelighter, torch_composite
     device = torch.device(args.device)
     timeit = device_timer(torch, device)
     name = torch.cuda.get_device_name(device) if device.type == "cuda" else "cpu"
@@ -76,9 +76,9 @@ def main():
                 t = timeit(lambda method=method, lights=lights, rl=rl: rl.relight(lights, method=method))
                 print(f"| {w}x{h} | {len(lights)} | {method} | {1e3 * t:.2f} | {1 / t:.1f} | {1e3 * t_copy:.2f} | "
                       f"{t / t_copy:.2f} |", flush=True)
-        la = _light_arrays(ds, expand_lights(ds, near1), 3)
+        la = light_set(ds.triangulation, expand_lights(ds.triangulation, near1), 3)
         rl.depth_geometry(la)
-        obj = rl.relight(three, method="barycentric")
+        obj = rl.relight(three, method="barycentric")[0]
         bg = obj * 0.9 + 0.01
         frame = torch.randint(0, 256, (h, w, 3), dtype=torch.uint8, device=device)
         alpha = torch.zeros((h, w), device=device)

@@ -26,7 +26,8 @@ import numpy as np
 from _common import interleaved, machine, timeit
 
 from vidcomp import PointLight, relight
-from vidcomp.relight.methods import _fixed, _light_arrays, expand_lights
+from vidcomp.relight.lightset import expand_lights, light_set
+from vidcomp.relight.methods import METHODS
 from vidcomp.synthetic import AnalyticScene, angles_to_dirs, make_dataset, quarter_sphere_directions
 
 
@@ -94,8 +95,8 @@ def main():
                 for nl, lights in ((1, lights3[:1]), (3, lights3)) for method in ("nearest", "barycentric", "depth")]
         rows.append(("3 at 0.4 m", "depth", off3))  # off the light sphere: rays change triangle along rows
         for nl, method, ls in rows:
-            la = _light_arrays(ds, expand_lights(ds, ls), 3)
-            n_img = len(_fixed(ds, la, method)[0]) if method != "depth" else 3 * len(ls)
+            la = light_set(ds.triangulation, expand_lights(ds.triangulation, ls), 3)
+            n_img = len(METHODS[method].coefficients(ds.triangulation, la)[0]) if method != "depth" else 3 * len(ls)
             src = np.ascontiguousarray(ds.images[:max(1, min(n_img, len(ds.images)))])
             dst = np.empty_like(src)
             out_src = np.empty((h, w, 3), np.float32)

@@ -30,7 +30,7 @@ sys.path.insert(0, str(HERE.parent))
 import vidcomp as vc  # noqa: E402
 from vidcomp.colour import eotf_inverse_sRGB  # noqa: E402
 from vidcomp.dataset.compress import pca_fit  # noqa: E402
-from vidcomp.dataset.store import Stack8  # noqa: E402
+from vidcomp.dataset.stack import Stack8  # noqa: E402
 
 KINDS = {"between": ["between_0", "between_1", "between_2"], "near R/3": ["near_0", "near_1", "near_2"],
          "several": ["several"], "area": ["area"], "directional": ["directional"], "environment": ["environment"]}
