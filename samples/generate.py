@@ -1,6 +1,6 @@
 """Physically based sample scenes (Mitsuba 3, ``scalar_rgb`` on the CPU).
 
-Writes a spec-conformant illumination dataset of a hard object, its
+Writes an illumination dataset (docs/formats.md section 2) of a hard object, its
 background dataset, depth map, mask, and ground-truth renders under novel
 lights::
 
@@ -14,7 +14,7 @@ and sphere interreflect (path tracer, 4 bounces).  Lights are isotropic point
 emitters on a sphere of radius 0.6 m about the object, over the upper front
 quarter sphere, on a grid with a block of missing samples (as real captures
 have).  Depth and mask come from ray casts through pixel centres with the
-dataset's own K (OpenCV convention), so they match the spec exactly; the
+dataset's own K (OpenCV convention), so they match docs/formats.md exactly; the
 renderer's camera is checked against K in the tests (tests/test_samples.py).
 
 Units: one dataset light is a Mitsuba point light of radiant intensity
@@ -96,7 +96,7 @@ def base_scene(width, height, spp, *, with_object=True, max_depth=4):
 
 
 def emitter_dicts(light, mi):
-    """Mitsuba emitters for one light of a lighting file (spec 3.1)."""
+    """Mitsuba emitters for one light of a lighting file (docs/formats.md 3.1)."""
     T = mi.ScalarTransform4f
     k = np.broadcast_to(np.asarray(light.get("intensity", 1.0), float), (3,)) * UNIT_INTENSITY
     kind = light["type"]

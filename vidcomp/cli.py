@@ -68,9 +68,9 @@ def _build_parser():
 
     r = sub.add_parser("relight", help="one image of the object under the given lights",
                        description="Relight an illumination dataset under the lights of a lighting file "
-                                   "(spec 3.1) and write one image.")
+                                   "(docs/formats.md 3.1) and write one image.")
     r.add_argument("dataset", metavar="DATASET", help="dataset directory (holding dataset.json)")
-    r.add_argument("--lights", required=True, metavar="LIGHTS.json", help="lighting file (spec 3.1)")
+    r.add_argument("--lights", required=True, metavar="LIGHTS.json", help="lighting file (docs/formats.md 3.1)")
     _method_options(r, device_help="cpu: numpy/numba (default); cuda: torch on the GPU; auto: cuda when torch "
                                    "sees one")
     r.add_argument("--compressed", action="store_true",
@@ -94,7 +94,7 @@ def _build_parser():
                    help="video file, image sequence (frames/%%04d.png), capture device (/dev/video0 or an index) "
                         "or stream (rtsp://, udp://, pipe: or - for standard input)")
     src = c.add_mutually_exclusive_group(required=True)
-    src.add_argument("--lights", metavar="LIGHTS.jsonl", help="lights per frame (spec 3.2)")
+    src.add_argument("--lights", metavar="LIGHTS.jsonl", help="lights per frame (docs/formats.md 3.2)")
     src.add_argument("--probe", metavar="PROBE", help="fisheye radiance-map video (needs --calib)")
     c.add_argument("--calib", metavar="LENS.yaml", help="lens calibration of the probe")
     _probe_options(c)
@@ -122,7 +122,7 @@ def _build_parser():
                                     "over the pixels' solid angles (clipped lights: fitted to their glow), "
                                     "direction through the lens model rotated by R; tracked over frames.")
     li.add_argument("probe", metavar="PROBE", help="image, image sequence (probe/%%04d.exr), video file or device")
-    li.add_argument("--calib", required=True, metavar="LENS.yaml", help="lens calibration (spec 4)")
+    li.add_argument("--calib", required=True, metavar="LENS.yaml", help="lens calibration (docs/formats.md 4)")
     _probe_options(li)
     li.add_argument("--no-track", action="store_true", help="independent frames (no identities, no smoothing)")
     li.add_argument("-o", "--output", required=True, metavar="LIGHTS.jsonl")
@@ -143,7 +143,7 @@ def _build_parser():
     co = sub.add_parser("calibrate-orientation", help="set R in a lens file from lights at known directions",
                         description="Detect the lights in probe frames in which lights stand at known scene "
                                     "directions, match them, and fit the rotation probe -> scene (Kabsch). KNOWN "
-                                    "is a lights.jsonl (spec 3.2) with, per probe frame, the true lights: "
+                                    "is a lights.jsonl (docs/formats.md 3.2) with, per probe frame, the true lights: "
                                     "'directional' (direction from the object) or 'point' (with --center).")
     co.add_argument("calib", metavar="LENS.yaml")
     co.add_argument("--probe", required=True, metavar="PROBE", help="probe image, sequence or video")

@@ -12,12 +12,13 @@ regions; the encoded input values everywhere else.
 
 from __future__ import annotations
 
+import cv2
 import numba as nb
 import numpy as np
 
+from ._jit import COMPOSITING
 from .colour import SRGB8, eotf_inverse_sRGB, eotf_sRGB
-import cv2
-from .shadow import P_MAX, ratio_constant
+from .shadow import P_MAX, ratio_constant, regularised_ratio
 
 __all__ = ["feather", "composite_frame", "composite_fused", "encode_u8", "decode_u8", "ENCODE_TABLES"]
 
@@ -97,7 +98,7 @@ def _start_codes(thr):
 _START = {t: _start_codes(ENCODE_TABLES[t][1]) for t in ENCODE_TABLES}
 
 
-@nb.njit(parallel=True, cache=True, error_model="numpy")
+@COMPOSITING(parallel=True, error_model="numpy")
 def _fused(frame, obj, bg, alpha, region, k2, pmax, dec, thr, start, out):
     h, w, _ = frame.shape
     nbins = start.shape[0]
@@ -111,8 +112,7 @@ def _fused(frame, obj, bg, alpha, region, k2, pmax, dec, thr, start, out):
             for c in range(3):
                 o = obj[y, x, c]
                 b = bg[y, x, c]
-                p = (o * b + k2) / (b * b + k2)
-                p = min(max(p, np.float32(0.0)), pmax)
+                p = regularised_ratio(o, b, k2, pmax)
                 v = a * o + (np.float32(1.0) - a) * dec[frame[y, x, c]] * p
                 # the number of thresholds below v: start from the bin's code, step up (exact rounding)
                 if v >= np.float32(1.0):

@@ -1,4 +1,4 @@
-"""Light sources (spec section 3.1) and the lighting-file reader.
+"""Light sources (docs/formats.md section 3.1) and the lighting-file reader.
 
 Positions and directions are in the scene frame (OpenCV camera frame, metres).
 Intensities are relative to one dataset light: a point light of intensity 1 at
@@ -7,6 +7,7 @@ a dataset light's position reproduces that dataset image.
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -14,9 +15,8 @@ from pathlib import Path
 import numpy as np
 
 from .errors import InputError
-from .io.jsonfile import read_json
-import json
-from .io.jsonfile import read_text
+from .io.jsonfile import read_json, read_text
+
 
 def _as_arrays(obj, **names):
     for key, value in names.items():
@@ -99,7 +99,7 @@ class AreaLight:
 
 @dataclass(frozen=True)
 class EnvironmentLight:
-    """A fisheye radiance map used as the whole incident field (spec 4)."""
+    """A fisheye radiance map used as the whole incident field (docs/formats.md 4)."""
     image: Path
     calib: Path
     intensity: np.ndarray = field(default_factory=lambda: np.ones(1))
@@ -140,7 +140,7 @@ def _intensity(entry, where):
 
 
 def parse_lights(entries, where: str = "lights", base_dir: Path | None = None) -> list:
-    """Light objects from the JSON list of spec 3.1 (``{"lights": [...]}``'s list)."""
+    """Light objects from the JSON list of docs/formats.md 3.1 (``{"lights": [...]}``'s list)."""
     if not isinstance(entries, list):
         raise InputError(where, "'lights' must be a list")
     out = []
@@ -175,7 +175,7 @@ def parse_lights(entries, where: str = "lights", base_dir: Path | None = None) -
 
 
 def load_lights(path) -> list:
-    """Read a lighting file (spec 3.1)."""
+    """Read a lighting file (docs/formats.md 3.1)."""
     path = Path(path)
     doc = read_json(path)
     if not isinstance(doc, dict) or "lights" not in doc:
@@ -185,7 +185,7 @@ def load_lights(path) -> list:
 
 
 def load_lights_jsonl(path) -> list:
-    """Lights per frame (spec 3.2): a list, one list of lights per frame, in frame order."""
+    """Lights per frame (docs/formats.md 3.2): a list, one list of lights per frame, in frame order."""
     path = Path(path)
     lines = read_text(path).splitlines()
     frames = []

@@ -137,6 +137,7 @@ class Compositor:
         if self.relighters[0].backend == "numpy":
             return composite_fused(frame_u8, obj, bg, self.noise, self.alpha, self.region, transfer=transfer)
         import torch  # the torch backend: ratio and composite on its device too
+
         from .backend.torch import torch_composite
         if self._dev_masks is None:
             self._dev_masks = (torch.as_tensor(self.alpha, device=obj.device),

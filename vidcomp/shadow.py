@@ -19,11 +19,15 @@ nothing (``I_obj == I_bg``), and is then clamped to ``[0, P_MAX]``.
 
 from __future__ import annotations
 
-import numpy as np
 import cv2
+import numba as nb
+import numpy as np
+
+from ._jit import COMPOSITING
 from .dataset.stack import decode_stack
 
-__all__ = ["shadow_ratio", "ratio_constant", "estimate_noise", "P_MAX", "NOISE_SIGMAS", "active_region"]
+__all__ = ["shadow_ratio", "regularised_ratio", "ratio_constant", "estimate_noise", "P_MAX", "NOISE_SIGMAS",
+           "active_region"]
 
 # A real surface can brighten a scene point by interreflection several times
 # over only where the scene point is already dark relative to the object's
@@ -72,14 +76,27 @@ def shadow_ratio(i_obj, i_bg, noise: float, *, out=None):
     -------
     P : (H, W, C) float32, in [0, P_MAX], finite
     """
-    k2 = ratio_constant(noise)
     a = np.asarray(i_obj, np.float32)
     b = np.asarray(i_bg, np.float32)
-    p = np.multiply(a, b, out=out)
-    p += k2
-    p /= b * b + k2
-    np.clip(p, 0.0, P_MAX, out=p)
-    return p
+    if out is None:
+        out = np.empty(np.broadcast_shapes(a.shape, b.shape), np.float32)
+    return _ratio(a, b, ratio_constant(noise), np.float32(P_MAX), out=out)
+
+
+@COMPOSITING(cache=False, inline="always")
+def regularised_ratio(o, b, k2, pmax):
+    """``(o b + k^2) / (b^2 + k^2)`` clamped to ``[0, pmax]``, in float32: the ratio at one value.
+
+    The one definition of the ratio for the numpy path (:func:`shadow_ratio`) and the fused
+    composite (:func:`vidcomp.composite.composite_fused`); the torch backend writes it on tensors.
+    """
+    p = (o * b + k2) / (b * b + k2)
+    return min(max(p, np.float32(0.0)), pmax)
+
+
+@nb.vectorize(["float32(float32, float32, float32, float32)"], cache=True)
+def _ratio(o, b, k2, pmax):
+    return regularised_ratio(o, b, k2, pmax)
 
 
 def active_region(obj_images, bg_images, noise: float, *, mask=None, dilate: int = 2, blur: float = 1.5,

@@ -13,12 +13,12 @@ light-surface radius gives irradiance 1 at the centre).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
 from .dataset.format import Dataset, backproject
 from .lights import PointLight
-from pathlib import Path
 
 __all__ = ["AnalyticScene", "quarter_sphere_directions", "angles_to_dirs", "make_dataset"]
 

@@ -1,4 +1,4 @@
-"""``dataset.json`` (spec section 2): read it, check every rule once, here.
+"""``dataset.json`` (docs/formats.md section 2): read it, check every rule once, here.
 
 Inner code trusts a :class:`Dataset`: sizes agree, positions are finite and
 distinct, paths stay inside the directory, images are linear float.
@@ -15,7 +15,6 @@ from functools import cached_property
 from pathlib import Path
 
 import numpy as np
-
 from scipy.spatial import cKDTree
 
 from ..colour import to_linear, validate_transfer
@@ -74,7 +73,7 @@ class Dataset:
     background: Path | None = None
     image_paths: list = field(default_factory=list)
     compressed: object = None  # PCAImages: the fixed-distance methods relight from it (compress.py)
-    color: str = "linear"      # the transfer function of the files' values (spec 2); images are linear
+    color: str = "linear"      # the transfer function of the files' values (docs/formats.md 2); images are linear
     light_surface: object = field(default=None, repr=False)  # a LightTriangulation to use instead of the own
 
     @property
@@ -123,7 +122,7 @@ class Dataset:
 
 
 def backproject(depth, K) -> np.ndarray:
-    """3-D points ``depth * K^-1 [u, v, 1]`` : (H, W, 3) float32, metres (spec 1)."""
+    """3-D points ``depth * K^-1 [u, v, 1]`` : (H, W, 3) float32, metres (docs/formats.md 1)."""
     h, w = depth.shape
     kinv = np.linalg.inv(K)
     u, v = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
@@ -175,7 +174,7 @@ def _inside(root: Path, rel, where, key) -> Path:
 
 
 def load_dataset(path, *, images: bool = True, use_pack: bool = True, compressed: bool = False) -> Dataset:
-    """Load and validate an illumination dataset directory (spec section 2).
+    """Load and validate an illumination dataset directory (docs/formats.md section 2).
 
     Parameters
     ----------

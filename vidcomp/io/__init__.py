@@ -1,5 +1,5 @@
 """File access: images (OpenImageIO), atomic outputs."""
 
-from .images import read_image, write_image, atomic_path
+from .images import atomic_path, read_image, write_image
 
 __all__ = ["read_image", "write_image", "atomic_path"]

@@ -25,7 +25,7 @@ _FLOAT_FORMATS = {"half", "float", "double"}
 
 # extension -> (OpenImageIO pixel format, transfer function written)
 WRITE_FORMATS = {
-    ".exr": ("float", "linear"),  # spec 5: linear float (half would clip HDR values above 65504)
+    ".exr": ("float", "linear"),  # docs/formats.md 5: linear float (half would clip HDR values above 65504)
     ".png": ("uint8", "srgb"),
     ".jpg": ("uint8", "srgb"),
     ".jpeg": ("uint8", "srgb"),

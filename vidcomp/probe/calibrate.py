@@ -23,11 +23,11 @@ import math
 import re
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
 from ..errors import InputError
 from .lens import Lens
-import cv2
 
 __all__ = ["find_corners", "calibrate", "fit_rotation", "CalibrationResult", "MIN_VIEWS"]
 

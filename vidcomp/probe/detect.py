@@ -20,7 +20,7 @@ Per frame:
 5. a component much larger than a point source's glow (``extended_deg``) is a
    window or a lamp shade: it is reported as a grid of directional lights
    that sample it, each with its own integrated intensity, never as one point
-   at its centroid (spec 3.1).
+   at its centroid (docs/formats.md 3.1).
 
 Directions come from the lens model's own inverse and are rotated by ``R``
 into the scene frame.
@@ -31,8 +31,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
-import numpy as np
 import cv2
+import numpy as np
 from skimage.segmentation import watershed
 
 __all__ = ["Detection", "LightDetector"]

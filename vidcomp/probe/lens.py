@@ -1,4 +1,4 @@
-"""Fisheye lens models (spec section 4): OpenCV's Kannala-Brandt ``fisheye`` and Mei's ``omnidir``.
+"""Fisheye lens models (docs/formats.md section 4): OpenCV's Kannala-Brandt ``fisheye`` and Mei's ``omnidir``.
 
 Both map a direction in the probe camera's frame (OpenCV: x right, y down,
 z forward) to a pixel and back.  The inverse is the model's own, not
@@ -31,12 +31,12 @@ import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from ..errors import InputError
-import cv2
-from ..io.jsonfile import read_text
 from ..io.images import atomic_path
+from ..io.jsonfile import read_text
 
 __all__ = ["Lens", "load_lens", "save_lens", "MODELS"]
 
@@ -183,7 +183,7 @@ def _undistort_radtan(a, b, D, iters=30):
 # ----- the YAML file (OpenCV FileStorage) --------------------------------------------------------
 
 def load_lens(path) -> Lens:
-    """Read a lens calibration (spec 4); accepts what OpenCV writes and reads."""
+    """Read a lens calibration (docs/formats.md 4); accepts what OpenCV writes and reads."""
     path = Path(path)
     text = read_text(path)
     text = re.sub(r"^%YAML[ :]1\.\d", "%YAML:1.0", text.lstrip(), count=1)
@@ -240,7 +240,7 @@ def load_lens(path) -> Lens:
 
 
 def save_lens(path, lens: Lens, *, extra: dict | None = None) -> None:
-    """Write the spec's YAML (section 4), atomically, readable by cv2.FileStorage."""
+    """Write the lens YAML (docs/formats.md section 4), atomically, readable by cv2.FileStorage."""
     path = Path(path)
     with atomic_path(path) as tmp:
         fs = cv2.FileStorage(str(tmp), cv2.FILE_STORAGE_WRITE | cv2.FILE_STORAGE_FORMAT_YAML)

@@ -27,7 +27,7 @@ __all__ = ["environment_coefficients"]
 
 def _probe_radiance(light):
     lens = load_lens(light.calib)
-    img = read_image(light.image)  # float files linear, 8-bit sRGB (spec 4)
+    img = read_image(light.image)  # float files linear, 8-bit sRGB (docs/formats.md 4)
     if (img.shape[1], img.shape[0]) != tuple(lens.size):
         raise InputError(light.image, f"probe is {img.shape[1]}x{img.shape[0]}, the calibration "
                                       f"{light.calib} is for {lens.size[0]}x{lens.size[1]}")

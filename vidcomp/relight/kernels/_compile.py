@@ -1,25 +1,20 @@
-"""How the kernels are compiled: :func:`jit`, whose cache sees the whole kernel package, and two intrinsics.
+"""How the kernels are compiled: :data:`jit`, whose cache sees the whole kernel package, and two intrinsics.
 
 Numba's on-disk cache keys a function on its own source file only, so a
 kernel compiled with helpers inlined from another file would keep running
 the old helpers after they are edited.  Every kernel here is compiled by
-:func:`jit`, whose cache stamp is a hash of all the package's source files:
-an edit to any of them recompiles every kernel.
+:data:`jit` (:data:`vidcomp._jit.KERNELS`), whose cache stamp is a hash of
+all the package's source files: an edit to any of them recompiles every kernel.
 """
 
 from __future__ import annotations
 
-import hashlib
-from functools import cache
-from pathlib import Path
-
-import numba as nb
 from llvmlite import ir
 from numba import types
 from numba.core import cgutils
-from numba.core.caching import (CompileResultCacheImpl, FunctionCache, InTreeCacheLocator,
-                                UserProvidedCacheLocator, UserWideCacheLocator)
 from numba.extending import intrinsic
+
+from ..._jit import KERNELS
 
 __all__ = ["jit", "package_stamp", "FASTMATH", "prefetch", "fetch_add"]
 
@@ -28,53 +23,12 @@ __all__ = ["jit", "package_stamp", "FASTMATH", "prefetch", "fetch_add"]
 FASTMATH = {"contract", "arcp", "nsz", "afn"}
 
 
-@cache
 def package_stamp() -> str:
-    """SHA-256 over the source of every module of this package (names and contents)."""
-    h = hashlib.sha256()
-    for path in sorted(Path(__file__).parent.glob("*.py")):
-        h.update(path.name.encode())
-        h.update(path.read_bytes())
-    return h.hexdigest()
+    """The kernels' cache stamp: a hash of every module of this package (see :mod:`vidcomp._jit`)."""
+    return jit.stamp()
 
 
-class _PackageStamp:
-    def get_source_stamp(self):
-        return package_stamp()
-
-
-class _UserProvided(_PackageStamp, UserProvidedCacheLocator):
-    pass
-
-
-class _InTree(_PackageStamp, InTreeCacheLocator):
-    pass
-
-
-class _UserWide(_PackageStamp, UserWideCacheLocator):
-    pass
-
-
-class _PackageCacheImpl(CompileResultCacheImpl):
-    _locator_classes = [_UserProvided, _InTree, _UserWide]  # numba's own order: NUMBA_CACHE_DIR first
-
-
-class _PackageCache(FunctionCache):
-    _impl_class = _PackageCacheImpl
-
-
-def jit(fn=None, *, cache: bool = True, **options):
-    """``numba.njit(**options)``, cached (unless ``cache=False``) under :func:`package_stamp`.
-
-    Functions compiled only as inlined parts of others (``inline="always"``)
-    need no cache of their own; pass ``cache=False``.
-    """
-    def wrap(f):
-        disp = nb.njit(**options)(f)
-        if cache:
-            disp._cache = _PackageCache(disp.py_func)
-        return disp
-    return wrap if fn is None else wrap(fn)
+jit = KERNELS  # every kernel here is compiled by it: an edit to any module of the package recompiles all
 
 
 @intrinsic
