@@ -38,10 +38,13 @@ def emission(cosine):  # pragma: no cover - replaced by the overload below insid
     return 4.0 * max(cosine, 0.0)
 
 
-@overload(emission, inline="always")
+@overload(emission)  # (inlined by LLVM; inlining numba's IR of the select trips its SSA check)
 def _emission_impl(cosine):
     four, zero = (np.float32(4.0), np.float32(0.0)) if cosine == types.float32 else (4.0, 0.0)
-    return lambda cosine: four * (cosine if cosine > zero else zero)  # (a select: max() does not vectorise)
+
+    def impl(cosine):
+        return four * (cosine if cosine > zero else zero)  # (a select: max() does not vectorise)
+    return impl
 
 
 @jit(cache=False, inline="always")
