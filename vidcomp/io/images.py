@@ -35,10 +35,6 @@ WRITE_FORMATS = {
 }
 
 
-def _oiio():
-    return oiio
-
-
 def read_image(path, *, transfer: str | None = None, raw: bool = False) -> np.ndarray:
     """Read an image as linear float32.
 
@@ -57,7 +53,6 @@ def read_image(path, *, transfer: str | None = None, raw: bool = False) -> np.nd
     image : (H, W, C) float32, linear
         Non-finite values (NaN, inf) are kept for the caller to judge.
     """
-    oiio = _oiio()
     p = os.fspath(path)
     if not os.path.isfile(p):
         raise InputError(path, "no such file")
@@ -123,7 +118,6 @@ def write_image(path, image, *, pixel_format: str | None = None, transfer: str |
     transfer : {'linear', 'srgb'}, optional
         Override the transfer function written.
     """
-    oiio = _oiio()
     path = Path(path)
     ext = path.suffix.lower()
     if ext not in WRITE_FORMATS:
