@@ -1,3 +1,4 @@
+import functools
 import json
 import sys
 from pathlib import Path
@@ -23,19 +24,40 @@ def gray_levels(a, b, mask):
     return float(np.abs(da - db).mean(axis=2)[mask].mean())
 
 
-@pytest.fixture(scope="session")
-def phong_scene():
+# Built once per test run and shared by every test that asks (the fixtures below are function-scoped
+# handles on these cached builders; tests must not modify what they get).
+@functools.cache
+def _phong_scene():
     return AnalyticScene(brdf="phong")
 
 
-@pytest.fixture(scope="session")
-def phong5(phong_scene):
-    return make_dataset(phong_scene, quarter_sphere_directions(5.0))
+@functools.cache
+def _phong_dataset(step_deg):
+    return make_dataset(_phong_scene(), quarter_sphere_directions(step_deg))
 
 
-@pytest.fixture(scope="session")
-def phong10(phong_scene):
-    return make_dataset(phong_scene, quarter_sphere_directions(10.0))
+@functools.cache
+def _small_dataset_dir(basetemp: Path) -> Path:
+    scene = AnalyticScene(width=64, height=48, f=90.0, brdf="phong")
+    ds = make_dataset(scene, quarter_sphere_directions(10.0))
+    root = basetemp / "ds-shared" / "dataset"
+    write_dataset_dir(root, ds)
+    return root
+
+
+@pytest.fixture
+def phong_scene():
+    return _phong_scene()
+
+
+@pytest.fixture
+def phong5():
+    return _phong_dataset(5.0)
+
+
+@pytest.fixture
+def phong10():
+    return _phong_dataset(10.0)
 
 
 def write_dataset_dir(root: Path, ds, *, images_ext=".exr", extra=None, with_depth=True):
@@ -63,11 +85,7 @@ def write_dataset_dir(root: Path, ds, *, images_ext=".exr", extra=None, with_dep
     return doc
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture
 def small_dataset_dir(tmp_path_factory):
-    """A small analytic dataset on disk (10-degree sampling, 64x48)."""
-    scene = AnalyticScene(width=64, height=48, f=90.0, brdf="phong")
-    ds = make_dataset(scene, quarter_sphere_directions(10.0))
-    root = tmp_path_factory.mktemp("ds") / "dataset"
-    write_dataset_dir(root, ds)
-    return root
+    """A small analytic dataset on disk (10-degree sampling, 64x48), written once per test run."""
+    return _small_dataset_dir(tmp_path_factory.getbasetemp())

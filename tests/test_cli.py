@@ -6,6 +6,7 @@ import sys
 
 import numpy as np
 import pytest
+from tolerances import CLI_OUTPUT_REL, ENCODED_ROUNDING, IMAGE_ROUND_TRIP
 
 from vidcomp import read_image
 from vidcomp.cli import main
@@ -28,9 +29,9 @@ def test_relight_writes_each_format(small_dataset_dir, tmp_path, capsys):
         ref = read_image(small_dataset_dir / "lights" / "0007.exr")
         if ext == ".png":  # 8-bit sRGB: within half a code value, encoded
             from vidcomp.colour import eotf_inverse_sRGB
-            assert np.abs(eotf_inverse_sRGB(img) - eotf_inverse_sRGB(np.clip(ref, 0, 1))).max() <= 0.5 / 255 + 1e-6
+            assert np.abs(eotf_inverse_sRGB(img) - eotf_inverse_sRGB(np.clip(ref, 0, 1))).max() <= IMAGE_ROUND_TRIP[".png"] + ENCODED_ROUNDING
         else:
-            assert np.allclose(img, ref, atol=1e-3, rtol=1e-3)
+            assert np.allclose(img, ref, atol=CLI_OUTPUT_REL, rtol=CLI_OUTPUT_REL)
     assert main(["relight", str(small_dataset_dir), "--lights", str(lf), "-o", str(tmp_path / "a.exr"),
                  "--flags", str(tmp_path / "f.png")]) == 0
     err = capsys.readouterr().err

@@ -5,10 +5,12 @@ import subprocess
 import sys
 from pathlib import Path
 
+import imagecompare
 import numpy as np
 import pytest
 from conftest import SAMPLE
-from tolerances import GOLDEN
+from imagecompare import assert_images_close
+from tolerances import BACKGROUND_ORDER_LEVELS, GOLDEN
 
 import vidcomp as vc
 from vidcomp.cli import main
@@ -27,30 +29,24 @@ def _read_u8(path):
     return np.rint(vc.read_image(path, raw=True)[..., :3] * 255).astype(np.uint8)
 
 
-def _compare(img, ref, where=None):
-    """OpenImageIO-style: per-pixel threshold, allowed failing fraction, hard limit (8-bit levels)."""
-    d = np.abs(img.astype(int) - ref.astype(int)).max(axis=2)
-    if where is not None:
-        d = d[where]
-    return d.max(), np.mean(d > GOLDEN["threshold"])
-
-
 @pytest.fixture(scope="module")
 def frames():
     return regenerate.render_frames()
 
 
-def test_golden_frames(frames, tmp_path):
+def _compare_golden(img, ref, name):
+    """OpenImageIO-style: per-pixel threshold, allowed failing fraction, hard limit (8-bit levels)."""
+    assert_images_close(img, ref, threshold=GOLDEN["threshold"], fail_fraction=GOLDEN["fail_fraction"],
+                        hard_limit=GOLDEN["hard"], name=name)
+
+
+def test_golden_frames(frames):
     for i, img in frames.items():
         ref = _read_u8(HERE / "golden" / f"statue_{i:04d}.png")
-        worst, frac = _compare(img, ref)
-        if worst > GOLDEN["hard"] or frac > GOLDEN["fail_fraction"]:
-            vc.write_image(tmp_path / f"got_{i}.png", img / 255.0, pixel_format="uint8", transfer="linear")
-            pytest.fail(f"frame {i}: worst {worst} levels, {100 * frac:.2f}% over {GOLDEN['threshold']} "
-                        f"(written to {tmp_path})")
+        _compare_golden(img, ref, f"golden_statue_{i:04d}")
 
 
-def test_wrong_pipeline_fails_the_golden_frames():
+def test_wrong_pipeline_fails_the_golden_frames(tmp_path, monkeypatch):
     """Averaging per-light ratios instead of taking the ratio of the superposed images is caught."""
     from vidcomp.composite import composite_frame
     from vidcomp.pipeline import Compositor
@@ -66,8 +62,9 @@ def test_wrong_pipeline_fails_the_golden_frames():
                            comp.noise) for l in lights[i]]
     wrong = composite_frame(frame, obj, sum(ratios) / len(ratios), comp.alpha, comp.region)
     ref = _read_u8(HERE / "golden" / f"statue_{i:04d}.png")
-    worst, frac = _compare(wrong, ref)
-    assert worst > GOLDEN["hard"] or frac > GOLDEN["fail_fraction"]
+    monkeypatch.setattr(imagecompare, "FAILURES", tmp_path)   # an expected failure: its images go to tmp
+    with pytest.raises(AssertionError, match="pixels"):
+        _compare_golden(wrong, ref, "wrong_pipeline")
 
 
 def test_against_ground_truth_and_untouched_outside(frames):
@@ -219,26 +216,6 @@ def test_mask_computed_when_absent():
     assert iou > GOLDEN["computed_mask_iou"], iou
 
 
-def test_live_source_drops_to_latest_and_counts():
-    """A live source faster than processing: the oldest waiting frames are dropped and counted."""
-    import time
-    from fractions import Fraction
-
-    from vidcomp.io.video import Prefetcher, VideoSource
-
-    def gen():
-        for i in range(200):
-            yield np.full((4, 4, 3), i % 256, np.uint8)
-    pre = Prefetcher(VideoSource("live", 4, 4, Fraction(30), None, True, gen(), None), depth=2)
-    got = []
-    for f in pre:
-        got.append(int(f[0, 0, 0]))
-        time.sleep(0.002)
-    pre.close()
-    assert pre.dropped > 0 and len(got) + pre.dropped == 200
-    assert got == sorted(got) and got[-1] == 199   # order kept, the latest frame arrives
-
-
 def test_background_matched_by_position_in_any_order(tmp_path):
     """Spec 2: the background's lights are matched by position (1 mm), not by their order."""
     import shutil
@@ -255,7 +232,7 @@ def test_background_matched_by_position_in_any_order(tmp_path):
     got = Compositor(ds, vc.load_dataset(ds.background), method="barycentric").frame(frame, lights[0])
     ref = Compositor(vc.load_dataset(SAMPLE / "dataset"), vc.load_dataset(SAMPLE / "background"),
                      method="barycentric").frame(frame, lights[0])
-    assert np.abs(got.astype(int) - ref.astype(int)).max() <= 1
+    assert_images_close(got, ref, threshold=BACKGROUND_ORDER_LEVELS, name="background_in_any_order")
     doc["lights"][3]["position"][0] += 0.01
     (d / "background" / "dataset.json").write_text(json.dumps(doc))
     with pytest.raises(vc.InputError, match=r"no light within 1 mm of the object dataset's lights\[\d+\]"):

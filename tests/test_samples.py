@@ -5,8 +5,9 @@ import json
 import numpy as np
 import pytest
 from conftest import SAMPLE, gray_levels
-from tolerances import (CAMERA_PX, SAMPLE_AREA, SAMPLE_BETWEEN, SAMPLE_DIRECTIONAL, SAMPLE_ENVIRONMENT,
-                        SAMPLE_ENVIRONMENT_MEAN, SAMPLE_NEAR, SAMPLE_NEAR_GAIN)
+from tolerances import (AUTO_CASE_LEVELS, BACKGROUND_POSITION_M, CAMERA_PX, SAMPLE_AREA, SAMPLE_BETWEEN,
+                        SAMPLE_DIRECTIONAL, SAMPLE_ENVIRONMENT, SAMPLE_ENVIRONMENT_MEAN, SAMPLE_NEAR,
+                        SAMPLE_NEAR_GAIN)
 
 import vidcomp as vc
 
@@ -58,8 +59,7 @@ def test_auto_reports_its_choice(statue):
     assert info.method == "depth" and any("auto chose 'depth'" in n for n in info.notes)
 
 
-@pytest.mark.parametrize("name,tolerance", [("area", 5.0), ("between_1", 10.0), ("directional", 20.0),
-                                            ("between_0", 1.0), ("near_0", 3.0)])
+@pytest.mark.parametrize("name,tolerance", list(AUTO_CASE_LEVELS.items()))
 def test_auto_lands_within_its_tolerance_on_every_pixel(statue, name, tolerance):
     """auto decides on every 4th pixel; its promise holds on all of them.  The first three cases
     overshot (by up to 3%) before auto kept its estimate 3 standard errors below the tolerance."""
@@ -72,7 +72,7 @@ def test_auto_lands_within_its_tolerance_on_every_pixel(statue, name, tolerance)
 def test_background_dataset_matches(statue):
     bg = vc.load_dataset(statue.background)
     assert bg.images.shape == statue.images.shape
-    assert np.abs(bg.positions - statue.positions).max() < 1e-3
+    assert np.abs(bg.positions - statue.positions).max() < BACKGROUND_POSITION_M
 
 
 def test_renderer_camera_matches_K():

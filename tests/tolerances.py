@@ -55,7 +55,7 @@ CAMERA_PX = 0.5
 # more than 3.
 GOLDEN = {"threshold": 1, "fail_fraction": 0.001, "hard": 3,
           # composite against Mitsuba's render of the scene with the object, barycentric,
-          # 12-degree sample (measured: see the session note), mean 8-bit levels
+          # 12-degree sample (measured when the golden frames were made), mean 8-bit levels
           "truth_object": 12.0, "truth_active": 6.0,
           # mask computed from the two datasets against the renderer's mask (intersection over
           # union; measured 0.955: the silhouette's antialiased edge pixels are where they differ)
@@ -73,3 +73,190 @@ PROBE = {"mean_deg": 0.5, "max_deg": 1.5, "rel_intensity": 0.10, "rel_intensity_
 # 0.15, max 0.23 degrees; beyond 80 degrees the fit extrapolates (mean 0.85).
 # Orientation from three lights: a detection error of ~0.01 degree.
 CALIB = {"mean_deg_60": 0.3, "max_deg_60": 0.5, "orientation_deg": 0.1}
+
+
+# ---------------------------------------------------------------------------------------------------
+# Moved here from the tests (issue #19): each names what it bounds.  "ulps" are float32 units in the
+# last place (relative 6e-8); a relative bound of 1e-5 covers the rounding of sums over a few hundred
+# float32 terms taken in another order.
+# ---------------------------------------------------------------------------------------------------
+
+# --- shadow ratio (tests/test_shadow.py) ---
+# far above the noise the regularised ratio is the plain ratio a / b: one float32 division
+SHADOW_RATIO_REL = 1e-6
+# two images of pure noise (sigma 0.01, 40,000 pixels): the regularised ratio's median stays within
+# 0.05 of 1 and its 99th percentile below 1.3 (a plain ratio's Cauchy-like tail reaches far beyond)
+SHADOW_NOISE_MEDIAN = 0.05
+SHADOW_NOISE_P99 = 1.3
+# estimate_noise on 3 x 100 x 100 x 3 samples of sigma 0.02 over a smooth ramp: the estimator's
+# sampling error and the ramp's leakage stay within 10% of sigma
+NOISE_ESTIMATE_ABS = 0.002
+
+# --- compositing (tests/test_composite.py, tests/backend/test_torch.py) ---
+# the fused kernel (and the torch composite) against the reference composite: the same formula in
+# another float order, so a value at a rounding boundary lands one 8-bit level off: no pixel more
+# than 1 level, under 1% of the pixels off at all
+COMPOSITE_LEVELS = 1
+COMPOSITE_FRACTION = 0.01
+# the background's lights in another order: the superposition sums them in another order, which moves
+# a level at a rounding boundary by one
+BACKGROUND_ORDER_LEVELS = 1
+
+# --- colour (tests/test_colour.py) ---
+# IEC 61966-2-1's value of 0.5 encoded (0.21404) is given to 5 digits
+SRGB_REFERENCE_ABS = 1e-4
+# the linear segment: x / 12.92 in float32 at 0.04 (a few ulps of 3e-3)
+SRGB_LINEAR_SEGMENT_ABS = 1e-7
+# encode then decode, 0..4 in float32: pow() in both directions, a few ulps relative (atol near 0)
+SRGB_ROUND_TRIP_REL = 1e-5
+SRGB_ROUND_TRIP_ABS = 1e-7
+
+# --- image files (tests/io/test_images.py, tests/test_cli.py) ---
+# per format, write then read of values in [0, 1): EXR is written as half (11-bit significand,
+# 4.9e-4 relative), TIFF as float32 (exact but for the format's conversion), PNG as 8-bit sRGB (half
+# a code value, compared encoded), Radiance HDR as RGBE (8-bit mantissa with a shared exponent: ~0.4%,
+# 1e-2 with margin)
+IMAGE_ROUND_TRIP = {".exr": 1e-3, ".tif": 1e-7, ".png": 0.5 / 255, ".hdr": 1e-2}
+# the sRGB encode of a decoded 8-bit value lands within float32 rounding of its code
+ENCODED_ROUNDING = 1e-6
+# `vidcomp relight` output files against the dataset image: EXR is half, TIFF float (see above)
+CLI_OUTPUT_REL = 1e-3
+
+# --- relighting against analytic truth and its invariants (tests/relight/test_methods.py) ---
+# a point light at 1e4 m against the directional light: the rays from points 0.15 m apart differ by
+# 1.5e-5 rad, so a shadow edge interpolated over a 5-degree triangle moves by up to ~1e-3 of the range
+FAR_POINT_AS_DIRECTIONAL_REL = 1e-3
+# linearity and superposition (sum of two lights, twice the intensity, one channel of an RGB light):
+# the same float32 weighted sums in another grouping
+SUPERPOSITION_REL = 1e-5
+SUPERPOSITION_ABS = 1e-7
+# the depth method near the light (1/3 of the light radius) must beat barycentric by this factor on
+# the analytic sphere (the fixed-distance methods ignore the parallax of a near light)
+ANALYTIC_NEAR_DEPTH_GAIN = 5
+# auto, under a light at 1/3 of the light radius, must see barycentric's error above 1 gray level
+# (its default tolerance), so that it moves to depth
+AUTO_NEAR_BARYCENTRIC_LEVELS = 1.0
+# a point light at 1e6 m (intensity 1e12) against the directional light of the same irradiance:
+# direction differences of 1e-7 rad and float32 rounding of the 1e12 scale
+VERY_FAR_REL = 1e-3
+VERY_FAR_ABS = 1e-6
+# pixels without depth use the fixed-distance (barycentric) weights: the same images and weights
+# through the depth kernel's own sums
+NO_DEPTH_FALLBACK_REL = 1e-5
+NO_DEPTH_FALLBACK_ABS = 1e-7
+
+# --- kernels (tests/relight/kernels/) and the torch backend ---
+# pixels whose ray meets a shared edge (or vertex) may name the triangle across it (with the same
+# weights): at most 0.1% of the pixels may name other corners
+EDGE_TIE_FRACTION = 0.999
+# depth weights of the same points in another layout / thread count: the walk restarts at each
+# segment and reaches the same triangle by another path: float32 rounding of the barycentric solve
+# (absolute: relative to the largest weight)
+DEPTH_WEIGHTS_REL = 1e-6
+DEPTH_WEIGHTS_ABS = 1e-7
+# the weights' sums (the light's total weight at the pixel), including the pixels that name the
+# neighbouring triangle
+DEPTH_WEIGHT_SUM_REL = 1e-5
+# the device's weights (every triangle tested at once, float32) against the CPU kernel's walk
+DEVICE_WEIGHTS_REL = 1e-5
+DEVICE_WEIGHTS_ABS = 1e-6
+# torch against numpy: float32 sums of the same float16 images in another order: relative 1e-5;
+# at most one 8-bit level
+TORCH_REL = 1e-4
+
+# --- property-based checks (tests/relight/test_properties.py) ---
+# scaling a light by any intensity in [0, 1e6]: float32 rounding of the scaled sum; the absolute part
+# only admits denormal results (intensities near 0)
+PROPERTY_SCALE_REL = 1e-5
+PROPERTY_SCALE_ABS = 1e-30
+# a light at a dataset position reproduces its image (48x36 dataset, values up to ~1): the weight is
+# 1 to rounding (the light is located on the triangulated sphere in float64, the weight in float32)
+DATASET_POSITION_REL = 1e-5
+DATASET_POSITION_ABS = 1e-6
+# a light stepped 2e-6 radii across a triangle edge: the image may change by the step's share of the
+# two vertices' images (1e-6 of them), bounded at 1e-3 of their peak for rounding at the edge
+EDGE_CONTINUITY_REL = 1e-3
+
+# --- triangulation (tests/relight/test_triangulation.py) ---
+# the sampled region (cell centres 5..85 degrees in azimuth and elevation on 10-degree cells) covers a
+# bit less than a quarter of the sphere: the fraction of random directions located inside it
+QUARTER_COVERAGE = (0.18, 0.25)
+# a direction 15 degrees below the lowest row projects onto that row's edge (elevation 5 degrees):
+# the great-circle arc between two vertices sags below their elevation by a fraction of a degree
+PROJECTION_ELEVATION_DEG = 0.5
+# the projection against a brute-force nearest boundary point: the brute force samples each 5-10
+# degree arc every ~0.002 degrees, so it is within 1e-4 rad of the true nearest point
+NEAREST_BOUNDARY_RAD = 1e-4
+# a facet hit counts as inside when its barycentric weights are >= -1e-9: float64 rounding of the
+# solve for a point on an edge
+FACET_INSIDE_ABS = 1e-9
+
+# --- environment lighting (tests/relight/test_environment.py) ---
+# a spot of 0.8 degrees in the map against the directional light: the lobe and the block reduction
+# (5-degree blocks) blur the direction within a 10-degree triangle: mean error under 2% of the mean
+ENVIRONMENT_SPOT_REL = 0.02
+# the map's lights plus a directional light against the sum of the two pictures: the environment's
+# many lights are summed in another grouping
+ENVIRONMENT_SUM_REL = 1e-4
+ENVIRONMENT_SUM_ABS = 1e-6
+
+# --- datasets (tests/dataset/) ---
+# the sphere fitted through positions on a sphere of 0.6 m (float64 least squares; positions written
+# by json from float64)
+SPHERE_FIT_M = 1e-6
+# the float16 store's absolute floor (for values near 0, where F16_REL gives nothing)
+F16_ABS = 1e-6
+# PCA with all but one component (N - 1 of N) reproduces an image: the dropped component carries the
+# rounding of the mean's removal only; 1e-4 of the peak for float32 accumulation over the pixels
+PCA_ALL_COMPONENTS_REL = 1e-4
+# superposition in PCA space against the sum of the reconstructed images: float32 sums in another order
+PCA_SUPERPOSITION_REL = 1e-4
+PCA_SUPERPOSITION_ABS = 1e-6
+# the sample relit from a 64-component PCA against the full dataset (gray levels)
+PCA_64_LEVELS = 1.0
+# an 8-bit code is the nearest in linear light: its error is at most half the gap to the neighbouring
+# codes, plus float32 rounding of the scale (relative to the scale)
+STACK8_NEAREST_SLACK = 1e-6
+# the kernels on a Stack8 against the kernels on its decoded floats: the same values, decoded inside the
+# kernel (superposition) or gathered per pixel (depth kernel: its own summation order)
+STACK8_SUPERPOSE_REL = 1e-6
+STACK8_SUPERPOSE_ABS = 1e-7
+STACK8_DEPTH_REL = 1e-5
+STACK8_DEPTH_ABS = 1e-6
+# PCA of a Stack8 against PCA of its decoded values (same values, chunked float32 covariance)
+STACK8_PCA_REL = 1e-5
+STACK8_PCA_ABS = 1e-6
+# the 8-bit store is a quarter of the float32 source: 3.9 leaves room for the .npy header and manifest
+STORE8_SIZE_RATIO = 3.9
+# each image is off by at most half a code of its own scale (its peak), i.e. 0.45% of the peak at the
+# top code and less below it; a relit pixel is a weighted mean of such values, so under 1 gray level
+# on average
+STORE8_LEVELS = 1.0
+# the background dataset's light positions against the object dataset's (spec 2: matched within 1 mm)
+BACKGROUND_POSITION_M = 1e-3
+
+# --- the sample's auto method (tests/test_samples.py) ---
+# per truth case, the tolerance (gray levels) auto is given and must hold on every pixel against the
+# depth method; the first three overshot (by up to 3%) before auto kept its estimate 3 standard errors
+# below the tolerance
+AUTO_CASE_LEVELS = {"area": 5.0, "between_1": 10.0, "directional": 20.0, "between_0": 1.0, "near_0": 3.0}
+
+# --- probe (tests/probe/) ---
+# composite from synthetic probe frames against composite from the true lights (mean 8-bit levels over
+# all pixels and frames): detection errors of ~0.01 degree and 7% in intensity
+PROBE_COMPOSITE_LEVELS = 1.0
+# the shipped probe video: measured 1.0 gray level (mean over all pixels and frames): the clipped key
+# light's glow fit is 3-15% low
+PROBE_SAMPLE_LEVELS = 3.0
+# the tracker's smoothing must cut the jitter (about 0.1 degree) of a still light by at least 30%
+TRACK_SMOOTHING = 0.7
+# fisheye / omnidir project then unproject, 0..94 degrees: float64 round trip of the polynomial's
+# inverse (solved iteratively by OpenCV to ~1e-8 rad)
+LENS_ROUND_TRIP_DEG = 1e-6
+# the principal point unprojects to the axis: float64 rounding only
+LENS_CENTRE_ABS = 1e-12
+# omnidir at 99 degrees (a 200-degree field): float64 round trip of the unified model
+LENS_OMNIDIR_ABS = 1e-9
+# the rotation fitted to five exact direction pairs (Kabsch, float64): rounding of the SVD
+ROTATION_FIT_ABS = 1e-9
+ROTATION_RESIDUAL = 1e-6

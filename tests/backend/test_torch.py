@@ -7,6 +7,9 @@ torch = pytest.importorskip("torch")
 
 import vidcomp as vc  # noqa: E402
 from conftest import SAMPLE  # noqa: E402
+from imagecompare import assert_images_close  # noqa: E402
+from tolerances import (COMPOSITE_FRACTION, COMPOSITE_LEVELS, DEVICE_WEIGHTS_ABS, DEVICE_WEIGHTS_REL,  # noqa: E402
+                        EDGE_TIE_FRACTION, TORCH_REL)
 from vidcomp.backend import resolve_device  # noqa: E402
 from vidcomp.backend.torch import TorchRelighter, torch_composite  # noqa: E402
 from vidcomp.composite import composite_fused  # noqa: E402
@@ -14,8 +17,6 @@ from vidcomp.lights import load_lights_jsonl  # noqa: E402
 from vidcomp.io.video import open_source  # noqa: E402
 
 DEVICES = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
-# float32 sums of the same float16 images in another order: relative 1e-5; at most one 8-bit level
-REL = 1e-4
 
 
 @pytest.fixture(scope="module")
@@ -24,16 +25,16 @@ def statue():
 
 
 @pytest.mark.parametrize("device", DEVICES)
-@pytest.mark.parametrize("method", ["nearest", "barycentric", "depth"])
+@pytest.mark.parametrize("method", ["nearest", "barycentric", pytest.param("depth", marks=pytest.mark.slow)])
 def test_relight_matches_numpy(statue, device, method):
     lights = vc.load_lights(SAMPLE / "truth" / "near_1.json") + vc.load_lights(SAMPLE / "truth" / "several.json")
     ref = vc.relight(statue, lights, method=method)
     got = TorchRelighter(statue, device).relight(lights, method=method)[0].cpu().numpy()
-    assert np.allclose(got, ref, rtol=REL, atol=REL * ref.max())
+    assert np.allclose(got, ref, rtol=TORCH_REL, atol=TORCH_REL * ref.max())
 
 
 @pytest.mark.parametrize("device", DEVICES)
-@pytest.mark.parametrize("method", ["barycentric", "depth"])
+@pytest.mark.parametrize("method", ["barycentric", pytest.param("depth", marks=pytest.mark.slow)])
 def test_8bit_store_stays_8bit_and_matches_numpy(statue, device, method):
     import dataclasses
     from vidcomp.dataset.stack import Stack8
@@ -43,7 +44,7 @@ def test_8bit_store_stays_8bit_and_matches_numpy(statue, device, method):
     r = TorchRelighter(ds8, device)
     assert r.stack.dtype == torch.uint8
     got = r.relight(lights, method=method)[0].cpu().numpy()
-    assert np.allclose(got, ref, rtol=REL, atol=REL * ref.max())
+    assert np.allclose(got, ref, rtol=TORCH_REL, atol=TORCH_REL * ref.max())
 
 
 @pytest.mark.parametrize("device", DEVICES)
@@ -58,7 +59,8 @@ def test_composite_matches_numpy(device, transfer):
     ref = composite_fused(frame, obj, bg, 0.01, alpha, region, transfer=transfer)
     t = lambda a: torch.as_tensor(a, device=device)  # noqa: E731
     got = torch_composite(t(frame), t(obj), t(bg), 0.01, t(alpha), t(region), transfer=transfer).cpu().numpy()
-    assert np.abs(got.astype(int) - ref.astype(int)).max() <= 1 and np.mean(got != ref) < 0.01
+    assert_images_close(got, ref, threshold=0, fail_fraction=COMPOSITE_FRACTION, hard_limit=COMPOSITE_LEVELS,
+                        name=f"torch_composite_{device}_{transfer}")
     assert np.array_equal(got[~region], frame[~region])
 
 
@@ -83,9 +85,11 @@ def test_compositor_on_torch_matches_numpy():
     got.relighters = (TorchRelighter(ds, "cpu"), TorchRelighter(got.bg, "cpu"))   # torch on the CPU build
     for i in (0, 12):
         a, b = ref.frame(frames[i], lights[i]), got.frame(frames[i], lights[i])
-        assert np.abs(a.astype(int) - b.astype(int)).max() <= 1 and np.mean(a != b) < 0.01
+        assert_images_close(b, a, threshold=0, fail_fraction=COMPOSITE_FRACTION, hard_limit=COMPOSITE_LEVELS,
+                            name=f"torch_compositor_{i:04d}")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("device", DEVICES)
 def test_depth_geometry_on_the_device_matches_the_cpu_kernel(device, phong10, phong_scene):
     """The device tests every triangle at once; the CPU kernel walks.  Same triangles, same weights,
@@ -111,8 +115,8 @@ def test_depth_geometry_on_the_device_matches_the_cpu_kernel(device, phong10, ph
     ref_i, ref_w, _ = depth_weights(ds.triangulation.geometry, la, ds.points)
     got_i, got_w = (t.cpu().numpy() for t in TorchRelighter(ds, device).depth_geometry(la)[:2])
     same = (got_i == ref_i).all(-1)
-    assert same.mean() > 0.999                      # ties on shared edges may name the neighbour
-    assert np.allclose(got_w[same], ref_w[same], rtol=1e-5, atol=1e-6 * ref_w.max())
+    assert same.mean() > EDGE_TIE_FRACTION                      # ties on shared edges may name the neighbour
+    assert np.allclose(got_w[same], ref_w[same], rtol=DEVICE_WEIGHTS_REL, atol=DEVICE_WEIGHTS_ABS * ref_w.max())
     ref = vc.relight(ds, lights, method="depth")
     got = TorchRelighter(ds, device).relight(lights, method="depth")[0].cpu().numpy()
-    assert np.allclose(got, ref, rtol=REL, atol=REL * ref.max())
+    assert np.allclose(got, ref, rtol=TORCH_REL, atol=TORCH_REL * ref.max())

@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 from conftest import SAMPLE, gray_levels
+from tolerances import PCA_64_LEVELS, PCA_ALL_COMPONENTS_REL, PCA_SUPERPOSITION_ABS, PCA_SUPERPOSITION_REL
 
 import vidcomp as vc
 from vidcomp.dataset.compress import pca_fit
@@ -11,7 +12,7 @@ from vidcomp.dataset.compress import pca_fit
 def test_exact_with_all_components(phong10):
     n = len(phong10.positions)
     pca = pca_fit(phong10.images, n - 1)
-    assert np.allclose(pca.image(7), phong10.images[7], atol=1e-4 * phong10.images.max())
+    assert np.allclose(pca.image(7), phong10.images[7], atol=PCA_ALL_COMPONENTS_REL * phong10.images.max())
 
 
 def test_superposition_matches_reconstruction(phong10):
@@ -21,7 +22,7 @@ def test_superposition_matches_reconstruction(phong10):
     stack, c = pca.superposition(idx, coef)
     got = np.tensordot(c[:, 0], stack, axes=1)
     want = sum(coef[j, 0] * pca.image(i) for j, i in enumerate(idx))
-    assert np.allclose(got, want, rtol=1e-4, atol=1e-6)
+    assert np.allclose(got, want, rtol=PCA_SUPERPOSITION_REL, atol=PCA_SUPERPOSITION_ABS)
 
 
 def test_relight_from_pca_converges_with_k():
@@ -33,7 +34,7 @@ def test_relight_from_pca_converges_with_k():
         ds.compressed = pca_fit(ds.images, k)
         errs.append(gray_levels(vc.relight(ds, lights, method="barycentric"), full, ds.mask))
     ds.compressed = None
-    assert errs[0] > errs[1] > errs[2] and errs[2] < 1.0, errs
+    assert errs[0] > errs[1] > errs[2] and errs[2] < PCA_64_LEVELS, errs
 
 
 def test_bad_k(phong10):

@@ -6,8 +6,9 @@ import shutil
 
 import numpy as np
 import pytest
+from tolerances import SPHERE_FIT_M
 
-from vidcomp import InputError, load_dataset, pack_dataset
+from vidcomp import InputError, load_dataset
 from vidcomp.dataset import fit_sphere
 
 
@@ -91,34 +92,9 @@ def test_unknown_keys_ignored_and_sphere_fitted(ds_dir):
     _edit(ds_dir, edit)
     ds = load_dataset(ds_dir)
     assert ds.surface_fitted
-    assert np.allclose(ds.center, [0, 0, 1], atol=1e-6) and abs(ds.radius - 0.6) < 1e-6
+    assert np.allclose(ds.center, [0, 0, 1], atol=SPHERE_FIT_M) and abs(ds.radius - 0.6) < SPHERE_FIT_M
 
 
 def test_fit_sphere_rejects_coplanar():
     with pytest.raises(ValueError, match="coplanar"):
         fit_sphere(np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0.0]]))
-
-
-def test_pack_is_used_and_matches(ds_dir):
-    ref = load_dataset(ds_dir)
-    pack_dataset(ds_dir)
-    packed = load_dataset(ds_dir)
-    assert isinstance(packed.images, np.memmap) and packed.images.dtype == np.uint16
-    from tolerances import F16_REL
-    assert np.allclose(packed.image(5), ref.image(5), rtol=F16_REL, atol=1e-6)
-    from vidcomp import PointLight, relight
-    light = [PointLight(ref.center + 0.3 * np.array([0.2, -0.6, -0.7]), 1.0)]
-    for m in ("barycentric", "depth"):
-        a, b = relight(ref, light, method=m), relight(packed, light, method=m)
-        assert np.allclose(a, b, rtol=F16_REL, atol=F16_REL * a.max())
-    # a changed source image makes the store stale: it is not used
-    os.utime(ds_dir / "lights" / "0001.exr", ns=(1, 1))
-    assert not isinstance(load_dataset(ds_dir).images, np.memmap)
-
-
-def test_pack_hdr_goes_float32(ds_dir):
-    from vidcomp.io import write_image
-    write_image(ds_dir / "lights" / "0003.exr", np.full((48, 64, 1), 1e6), pixel_format="float")
-    pack_dataset(ds_dir)
-    ds = load_dataset(ds_dir)
-    assert ds.images.dtype == np.float32 and ds.images[3].max() == 1e6

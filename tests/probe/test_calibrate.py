@@ -5,7 +5,7 @@ import math
 import cv2
 import numpy as np
 import pytest
-from tolerances import CALIB
+from tolerances import CALIB, ROTATION_FIT_ABS, ROTATION_RESIDUAL
 
 from vidcomp.cli import main
 from vidcomp.io import write_image
@@ -60,7 +60,7 @@ def test_fit_rotation():
     a = rng.normal(size=(5, 3))
     a /= np.linalg.norm(a, axis=1, keepdims=True)
     got, res = fit_rotation(a, a @ R.T)
-    assert np.allclose(got, R, atol=1e-9) and res.max() < 1e-6
+    assert np.allclose(got, R, atol=ROTATION_FIT_ABS) and res.max() < ROTATION_RESIDUAL
     with pytest.raises(ValueError, match="non-parallel"):
         fit_rotation(a[:1], a[:1])
 

@@ -3,6 +3,7 @@ import math
 import cv2
 import numpy as np
 import pytest
+from tolerances import LENS_CENTRE_ABS, LENS_OMNIDIR_ABS, LENS_ROUND_TRIP_DEG
 
 from vidcomp import InputError
 from vidcomp.probe import load_lens, save_lens
@@ -18,15 +19,15 @@ def test_round_trip_centre_edge_and_beyond_90(model):
     px = lens.project(d)
     back = lens.unproject(px)
     err = np.degrees(np.arccos(np.clip(np.sum(back * d, 1), -1, 1)))
-    assert np.all(err < 1e-6)
-    assert np.allclose(lens.unproject(lens.K[:2, 2][None])[0], [0, 0, 1], atol=1e-12)   # the centre exactly
+    assert np.all(err < LENS_ROUND_TRIP_DEG)
+    assert np.allclose(lens.unproject(lens.K[:2, 2][None])[0], [0, 0, 1], atol=LENS_CENTRE_ABS)   # the centre exactly
     assert lens.unproject(px)[-1, 2] < 0                                                # past 90 degrees: z < 0
 
 
 def test_omnidir_beyond_180_field():
     lens = fisheye_lens(model="omnidir", fov_deg=200.0, xi=1.5)
     d = np.array([[math.sin(math.radians(99)), 0, math.cos(math.radians(99))]])
-    assert np.allclose(lens.unproject(lens.project(d)), d, atol=1e-9)
+    assert np.allclose(lens.unproject(lens.project(d)), d, atol=LENS_OMNIDIR_ABS)
 
 
 def test_yaml_round_trip_and_opencv_forms(tmp_path):

@@ -1,6 +1,8 @@
 """Environment lighting: one bright spot in the radiance map is one light in that direction."""
 
 import numpy as np
+from tolerances import (ENVIRONMENT_SPOT_REL, ENVIRONMENT_SUM_ABS, ENVIRONMENT_SUM_REL, SUPERPOSITION_ABS,
+                        SUPERPOSITION_REL)
 
 from vidcomp import DirectionalLight, EnvironmentLight, relight
 from vidcomp.io import write_image
@@ -23,8 +25,8 @@ def test_spot_in_the_map_is_a_directional_light(phong10, tmp_path):
     ref = relight(phong10, [DirectionalLight(d, 1.5)], method="barycentric")
     assert got.shape[2] == 3
     # the lobe (0.8 deg) and the block reduction (5 deg blocks) blur the direction within a 10 deg triangle
-    assert np.abs(got[..., 0] - ref[..., 0]).mean() < 0.02 * ref.mean()
+    assert np.abs(got[..., 0] - ref[..., 0]).mean() < ENVIRONMENT_SPOT_REL * ref.mean()
     twice = relight(phong10, [EnvironmentLight(env.image, env.calib, np.array([2.0]))])
-    assert np.allclose(twice, 2 * got, rtol=1e-5, atol=1e-7)
+    assert np.allclose(twice, 2 * got, rtol=SUPERPOSITION_REL, atol=SUPERPOSITION_ABS)
     both = relight(phong10, [env, DirectionalLight(d, 1.0)], method="barycentric")
-    assert np.allclose(both, got + ref / 1.5, rtol=1e-4, atol=1e-6)
+    assert np.allclose(both, got + ref / 1.5, rtol=ENVIRONMENT_SUM_REL, atol=ENVIRONMENT_SUM_ABS)

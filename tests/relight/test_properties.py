@@ -4,6 +4,8 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from tolerances import (DATASET_POSITION_ABS, DATASET_POSITION_REL, EDGE_CONTINUITY_REL, PROPERTY_SCALE_ABS,
+                        PROPERTY_SCALE_REL, SUPERPOSITION_ABS, SUPERPOSITION_REL)
 
 from vidcomp import DirectionalLight, PointLight, relight
 from vidcomp.synthetic import AnalyticScene, angles_to_dirs, make_dataset, quarter_sphere_directions
@@ -34,7 +36,7 @@ def test_finite_nonnegative_and_linear(small, a, e, r, i, method):
     one = relight(small, [light], method=method)
     assert np.all(np.isfinite(one)) and np.all(one >= 0)
     scaled = relight(small, [PointLight(light.position, i)], method=method)
-    assert np.allclose(scaled, i * one, rtol=1e-5, atol=1e-30)
+    assert np.allclose(scaled, i * one, rtol=PROPERTY_SCALE_REL, atol=PROPERTY_SCALE_ABS)
 
 
 @SETTINGS
@@ -44,7 +46,7 @@ def test_superposition(small, a1, e1, a2, e2, method):
     B = DirectionalLight(angles_to_dirs(a2, e2), 0.7)
     both = relight(small, [A, B], method=method)
     assert np.allclose(both, relight(small, [A], method=method) + relight(small, [B], method=method),
-                       rtol=1e-5, atol=1e-7)
+                       rtol=SUPERPOSITION_REL, atol=SUPERPOSITION_ABS)
 
 
 @SETTINGS
@@ -52,7 +54,7 @@ def test_superposition(small, a1, e1, a2, e2, method):
 def test_dataset_position_reproduces_its_image(small, k, method):
     k = k % len(small.positions)
     img = relight(small, [PointLight(small.positions[k], 1.0)], method=method)
-    assert np.allclose(img, small.images[k], rtol=1e-5, atol=1e-6)
+    assert np.allclose(img, small.images[k], rtol=DATASET_POSITION_REL, atol=DATASET_POSITION_ABS)
 
 
 @SETTINGS
@@ -71,7 +73,7 @@ def test_continuous_across_triangle_edges(small, t, s, method):
     imgs = [relight(small, [PointLight(tri.center + on_edge + k * eps * normal, 1.0)], method=method)
             for k in (-1, 1)]
     scale = max(float(small.images[[a, b]].max()), 1e-6)
-    assert np.abs(imgs[0] - imgs[1]).max() < 1e-3 * scale
+    assert np.abs(imgs[0] - imgs[1]).max() < EDGE_CONTINUITY_REL * scale
 
 
 @SETTINGS

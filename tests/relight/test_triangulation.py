@@ -1,5 +1,6 @@
 import numpy as np
 import pytest
+from tolerances import FACET_INSIDE_ABS, NEAREST_BOUNDARY_RAD, PROJECTION_ELEVATION_DEG, QUARTER_COVERAGE
 
 from vidcomp.relight.triangulation import OUTSIDE, triangulate_lights
 from vidcomp.synthetic import angles_to_dirs, quarter_sphere_directions
@@ -16,7 +17,7 @@ def test_vertices_locate_to_themselves_and_coverage_is_a_quarter():
     q = np.random.default_rng(0).normal(size=(20000, 3))
     _, w, f = tri.locate(q)
     # the sampled region spans the cell centres 5..85 deg: a bit less than a quarter sphere
-    assert 0.18 < np.mean(f == 0) < 0.25
+    assert QUARTER_COVERAGE[0] < np.mean(f == 0) < QUARTER_COVERAGE[1]
     assert np.all(np.isfinite(w)) and np.all(w >= 0) and np.allclose(w.sum(1), 1)
 
 
@@ -38,7 +39,7 @@ def test_projection_lands_on_the_nearest_edge():
     assert f[0] == OUTSIDE
     p = w[0] @ tri.dirs[idx[0]]
     el = np.degrees(np.arcsin(-p[1] / np.linalg.norm(p)))
-    assert abs(el - 5.0) < 0.5
+    assert abs(el - 5.0) < PROJECTION_ELEVATION_DEG
 
 
 def test_three_lights_and_degenerate_sets():
@@ -77,7 +78,7 @@ def _nearest_boundary_point(tri, q, n=4001):
     return pts[np.argmax(qn @ pts.T, axis=1)]
 
 
-@pytest.mark.parametrize("hole", [None, (-20, 20, 30, 60)])
+@pytest.mark.parametrize("hole", [None, pytest.param((-20, 20, 30, 60), marks=pytest.mark.slow)])  # brute force
 def test_projection_is_the_nearest_boundary_point(hole):
     # outside directions everywhere around the region (behind it, beside it, in a hole): each lands on the
     # boundary point nearest to it, whichever edge the walk left by. Tolerance: the brute force samples
@@ -95,7 +96,7 @@ def test_projection_is_the_nearest_boundary_point(hole):
     ang = np.arccos(np.clip(np.einsum("ij,ij->i", p, qn), -1, 1))
     ang_ref = np.arccos(np.clip(np.einsum("ij,ij->i", ref, qn), -1, 1))
     # the same distance (ties between two equally near edges may pick either point)
-    assert np.max(np.abs(ang - ang_ref)) < 1e-4
+    assert np.max(np.abs(ang - ang_ref)) < NEAREST_BOUNDARY_RAD
 
 
 def test_surely_outside_cells_see_no_facet():
@@ -122,4 +123,4 @@ def test_surely_outside_cells_see_no_facet():
     k = tri.offset[None, :] - m @ tri.normal.T
     hit = m[:, None, :] + (k / np.where(nu > 0, nu, 1.0))[..., None] * u[:, None, :]
     w = np.einsum("tij,mtj->mti", tri.minv, hit)
-    assert not np.any((nu > 0) & (k > 0) & np.all(w >= -1e-9, axis=2))
+    assert not np.any((nu > 0) & (k > 0) & np.all(w >= -FACET_INSIDE_ABS, axis=2))

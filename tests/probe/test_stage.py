@@ -4,6 +4,7 @@ import json
 
 import numpy as np
 from conftest import SAMPLE
+from tolerances import PROBE_COMPOSITE_LEVELS, PROBE_SAMPLE_LEVELS
 
 from vidcomp.cli import main
 from vidcomp.io import write_image
@@ -54,7 +55,7 @@ def test_lights_command_and_probe_composite(tmp_path, capsys):
     assert main(base + ["--lights", str(SAMPLE / "video" / "lights.jsonl"), "-o", str(b / "%04d.png")]) == 0
     fa, fb = list(open_source(str(a / "%04d.png"))), list(open_source(str(b / "%04d.png")))
     diff = np.mean([np.abs(x.astype(int) - y.astype(int)).mean() for x, y in zip(fa, fb)])
-    assert diff < 1.0, diff
+    assert diff < PROBE_COMPOSITE_LEVELS, diff
 
 
 def test_lights_errors(tmp_path, capsys):
@@ -87,6 +88,3 @@ def test_sample_probe_composite_matches_the_lights_file(tmp_path):
     diff = np.mean([np.abs(x.astype(int) - y.astype(int)).mean() for x, y in zip(fa, fb)])
     assert len(fa) == 24 and diff < PROBE_SAMPLE_LEVELS, diff
 
-
-# measured 1.0 gray level (mean over all pixels and frames): the clipped key light's glow fit is 3-15% low
-PROBE_SAMPLE_LEVELS = 3.0

@@ -1,24 +1,15 @@
-"""The 8-bit store (``vidcomp pack --bits 8``): quantisation bounds, and every path reads it as its decoded values."""
-
-import json
-import shutil
+"""The 8-bit stack (Stack8): quantisation bounds, and every path reads it as its decoded values."""
 
 import numpy as np
 import pytest
+from tolerances import (STACK8_DEPTH_ABS, STACK8_DEPTH_REL, STACK8_NEAREST_SLACK, STACK8_PCA_ABS,
+                        STACK8_PCA_REL, STACK8_SUPERPOSE_ABS, STACK8_SUPERPOSE_REL)
 
-import vidcomp as vc
-from vidcomp import InputError, PointLight, load_dataset, pack_dataset
+from vidcomp import PointLight
 from vidcomp.colour import SRGB8
 from vidcomp.dataset.compress import pca_fit
 from vidcomp.dataset.stack import Stack8, encode8
 from vidcomp.relight.kernels import depth_relight, superpose, superpose_sub
-
-
-@pytest.fixture
-def ds_dir(small_dataset_dir, tmp_path):
-    d = tmp_path / "ds"
-    shutil.copytree(small_dataset_dir, d)
-    return d
 
 
 def test_encode_picks_the_nearest_code_in_linear_light():
@@ -31,7 +22,7 @@ def test_encode_picks_the_nearest_code_in_linear_light():
     # no other code is nearer: the error is at most half the gap to the neighbouring codes
     lo = scale * SRGB8[np.maximum(codes.astype(int) - 1, 0)]
     hi = scale * SRGB8[np.minimum(codes.astype(int) + 1, 255)]
-    assert np.all(err <= np.maximum(dec - lo, hi - dec) / 2 + 1e-6 * scale)
+    assert np.all(err <= np.maximum(dec - lo, hi - dec) / 2 + STACK8_NEAREST_SLACK * scale)
 
 
 def test_8bit_srgb_source_round_trips_exactly():
@@ -55,58 +46,27 @@ def test_indexing_decodes():
                           Stack8.encode(full.astype(np.float16).astype(np.float32)).codes)
 
 
+@pytest.mark.slow  # compiles the depth kernel for an 8-bit store
 def test_kernels_read_the_decoded_values(phong10):
     """superpose, its sub-sampled form and the depth kernel give on a Stack8 what they give on its decoded floats."""
     s = Stack8.encode(phong10.images)
     dec = np.asarray(s)
     idx = np.array([0, 7, 19])
     coef = np.array([[0.5], [1.25], [2.0]], np.float32)
-    assert np.allclose(superpose(s, idx, coef), superpose(dec, idx, coef), rtol=1e-6, atol=1e-7)
-    assert np.allclose(superpose_sub(s, idx, coef, 3), superpose_sub(dec, idx, coef, 3), rtol=1e-6, atol=1e-7)
+    assert np.allclose(superpose(s, idx, coef), superpose(dec, idx, coef), rtol=STACK8_SUPERPOSE_REL, atol=STACK8_SUPERPOSE_ABS)
+    assert np.allclose(superpose_sub(s, idx, coef, 3), superpose_sub(dec, idx, coef, 3), rtol=STACK8_SUPERPOSE_REL,
+                       atol=STACK8_SUPERPOSE_ABS)
     from vidcomp.relight.lightset import expand_lights, light_set
     lights = expand_lights(phong10.triangulation, [PointLight(phong10.center + phong10.radius * np.array([0.3, -0.5, -0.4]), 2.0)])
     la = light_set(phong10.triangulation, lights, 1)
     a, fa = depth_relight(s, phong10.points, phong10.triangulation.geometry, la)
     b, fb = depth_relight(dec, phong10.points, phong10.triangulation.geometry, la)
-    assert np.array_equal(fa, fb) and np.allclose(a, b, rtol=1e-5, atol=1e-6 * b.max())
+    assert np.array_equal(fa, fb) and np.allclose(a, b, rtol=STACK8_DEPTH_REL, atol=STACK8_DEPTH_ABS * b.max())
 
 
 def test_pca_of_stack8_is_pca_of_its_values(phong10):
     s = Stack8.encode(phong10.images)
     a, b = pca_fit(s, 6), pca_fit(np.asarray(s), 6)
     for i in (0, 11, 40):
-        assert np.allclose(a.image(i), b.image(i), rtol=1e-5, atol=1e-6 * float(b.image(i).max()))
-
-
-def test_pack_8bit_is_used_and_close(ds_dir):
-    from conftest import gray_levels
-    ref = load_dataset(ds_dir)
-    pack_dataset(ds_dir, bits=8)
-    packed = load_dataset(ds_dir)
-    assert isinstance(packed.images, Stack8) and packed.images.codes.dtype == np.uint8
-    assert json.loads((ds_dir / "vidcomp.pack" / "manifest.json").read_text())["dtype"] == "srgb8"
-    assert (ds_dir / "vidcomp.pack" / "images.npy").stat().st_size < ref.images.nbytes / 3.9  # float32 source
-    light = [PointLight(ref.center + 0.3 * np.array([0.2, -0.6, -0.7]), 1.0)]
-    for m in ("nearest", "barycentric", "depth"):
-        a, b = vc.relight(ref, light, method=m), vc.relight(packed, light, method=m)
-        # each image is off by at most half a code of its own scale (its peak), i.e. 0.45% of the peak
-        # at the top code and less below it; a relit pixel is a weighted mean of such values, so
-        # under 1 gray level on average
-        assert gray_levels(a, b, ref.mask) < 1.0
-
-
-def test_damaged_8bit_store_is_an_input_error(ds_dir):
-    pack_dataset(ds_dir, bits=8)
-    np.save(ds_dir / "vidcomp.pack" / "scale.npy", np.zeros(3, np.float32))
-    with pytest.raises(InputError, match="scale.npy.*damaged"):
-        load_dataset(ds_dir)
-
-
-def test_pack_bits_cli(ds_dir, capsys):
-    from vidcomp.cli import main
-    assert main(["pack", str(ds_dir), "--bits", "8"]) == 0
-    assert isinstance(load_dataset(ds_dir).images, Stack8)
-    assert main(["pack", str(ds_dir)]) == 0
-    assert load_dataset(ds_dir).images.dtype == np.uint16
-    assert main(["pack", str(ds_dir), "--bits", "12"]) == 2
-    assert "--bits" in capsys.readouterr().err
+        assert np.allclose(a.image(i), b.image(i), rtol=STACK8_PCA_REL,
+                           atol=STACK8_PCA_ABS * float(b.image(i).max()))
