@@ -88,3 +88,26 @@ def test_sample_probe_composite_matches_the_lights_file(tmp_path):
     diff = np.mean([np.abs(x.astype(int) - y.astype(int)).mean() for x, y in zip(fa, fb)])
     assert len(fa) == 24 and diff < PROBE_SAMPLE_LEVELS, diff
 
+
+
+def test_probe_stage_streams_frame_by_frame(tmp_path):
+    """The stage reads a probe frame only when its lights are asked for, so a live probe can drive a live
+    composite: frames removed after the first was detected fail only when they are reached."""
+    import pytest
+
+    from vidcomp.errors import InputError
+    from vidcomp.probe import ProbeStage
+
+    lens = fisheye_lens(size=320)
+    d = tmp_path / "probe"
+    d.mkdir()
+    for i in range(5):
+        write_image(d / f"{i:04d}.exr", render_probe(lens, [(np.array([0.3, 0.2, 0.93]), 1.0)],
+                                                     rng=np.random.default_rng(i)), pixel_format="float")
+    stage = ProbeStage(str(d / "%04d.exr"), lens, track=False)
+    it = iter(stage)
+    assert len(next(it)) == 1          # frame 0 detected ...
+    (d / "0003.exr").unlink()          # ... before frame 3 is gone
+    assert len(next(it)) == 1 and len(next(it)) == 1
+    with pytest.raises(InputError, match="0003.exr"):
+        next(it)

@@ -30,15 +30,15 @@ def test_superposition_subsampled_is_the_full_picture_subsampled(phong10, phong_
     """auto's candidates read only every 4th pixel; those must be the full picture's pixels."""
     import copy
     from vidcomp.relight.lightset import expand_lights, light_set
-    from vidcomp.relight.relighter import _sampled
+    from vidcomp.relight.relighter import subsampled
     ds = copy.copy(phong10)
     if packed:
         ds.images = phong10.images.astype(np.float16).view(np.uint16)
     lights = [PointLight(phong_scene.center + phong_scene.light_radius * angles_to_dirs(12.0, 40.0), [1.0, 0.5, 2.0])]
     la = light_set(ds.triangulation, expand_lights(ds.triangulation, lights), 3)   # a grey dataset under an RGB light
     for method in ("nearest", "barycentric"):
-        full = _sampled(ds, la, method, 1)
-        sub = _sampled(ds, la, method, 4)
+        full = subsampled(ds, la, method, 1)
+        sub = subsampled(ds, la, method, 4)
         assert np.allclose(sub, full[::4, ::4], rtol=EXACT_REL, atol=EXACT_REL * full.max())
 
 

@@ -25,7 +25,8 @@ from .kernels import CLAMPED, MISSED, NO_DEPTH, OUTSIDE, depth_relight, flag_cou
 from .lightset import MIN_DISTANCE_FRACTION, expand_lights, light_set, output_channels
 from .methods import METHODS, validate_method
 
-__all__ = ["Relighter", "NumpyRelighter", "RelightInfo", "relight", "AUTO_TOLERANCE", "AUTO_STEP", "AUTO_MARGIN"]
+__all__ = ["Relighter", "NumpyRelighter", "RelightInfo", "relight", "choose", "subsampled", "AUTO_TOLERANCE", "AUTO_STEP",
+           "AUTO_MARGIN"]
 
 log = logging.getLogger("vidcomp")
 
@@ -209,8 +210,8 @@ def _superposition(dataset, idx, coef, *, step=1):
     return superpose(stack, idx, coef)
 
 
-def _sampled(dataset, lights, method, step):
-    """``method``'s image on every ``step``-th pixel, by the reference backend."""
+def subsampled(dataset, lights, method, step):
+    """``method``'s image on every ``step``-th pixel in each direction, by the reference backend (auto's measure)."""
     if METHODS[method].needs_depth:
         return NumpyRelighter(dataset).depth(lights, step=step)[0]
     return _superposition(dataset, *METHODS[method].coefficients(dataset.triangulation, lights), step=step)
@@ -224,7 +225,7 @@ def choose(dataset, lights, tolerance, info):
     """
     has_depth = dataset.points is not None
     reference = "depth" if has_depth else "barycentric"
-    ref = _sampled(dataset, lights, reference, AUTO_STEP)
+    ref = subsampled(dataset, lights, reference, AUTO_STEP)
     if dataset.mask is not None:
         mask = dataset.mask[::AUTO_STEP, ::AUTO_STEP]
     elif has_depth:
@@ -236,7 +237,7 @@ def choose(dataset, lights, tolerance, info):
     for cand in ("nearest", "barycentric"):
         if cand == reference:
             break
-        img = _sampled(dataset, lights, cand, AUTO_STEP)
+        img = subsampled(dataset, lights, cand, AUTO_STEP)
         d = np.abs(srgb8_levels(img, mask) - ref_levels).mean(axis=1)
         err = float(d.mean()) if d.size else 0.0
         info.auto_errors[cand] = err
