@@ -8,14 +8,12 @@ bytes written), which is half the copy's time: a method that touches each
 byte once, at the copy's bandwidth, is at 1.0x roofline.  The copies and
 the method are timed in turns, and each ratio is the median of the ratios
 rep by rep (``_common.interleaved``): this machine's bandwidth moves by up to
-1.5x within minutes, and baselines timed apart from the method moved the
-ratios with it (session 7; sessions 1 to 7 timed them apart).  (Sessions 1 and 2
-printed the first ratio under the name of the second.)  The depth method is
+1.5x within minutes, and baselines timed apart from the method would move the
+ratios with it.  The depth method is
 also compared with a straightforward numpy implementation (vectorised, fancy
 indexing).  The last column counts, for the depth method, the surface
 points it reads too (three float32 per pixel, once per image; the other
-methods read none): the bytes it must touch.  "x roofline" leaves them out,
-as sessions 1 to 4 printed it.
+methods read none): the bytes it must touch.  "x roofline" leaves them out.
 
     python bench/relight_speed.py [--sizes 720x480,1920x1080] [--step 10]
 """
