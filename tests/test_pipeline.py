@@ -164,9 +164,10 @@ def test_streaming_from_a_pipe_written_by_another_process(tmp_path):
 
 def test_ctrl_c_leaves_a_playable_file(tmp_path):
     """SIGINT mid-run: exit 130, the output holds the frames done and decodes; no partial file is left."""
-    import av
     import signal
     import time
+
+    import av
     frames = list(open_source(FRAMES))
     n = 3000
     video = tmp_path / "long.mkv"
@@ -219,6 +220,7 @@ def test_mask_computed_when_absent():
 def test_background_matched_by_position_in_any_order(tmp_path):
     """Spec 2: the background's lights are matched by position (1 mm), not by their order."""
     import shutil
+
     from vidcomp.pipeline import Compositor
     d = tmp_path / "statue"
     shutil.copytree(SAMPLE / "dataset", d / "dataset")

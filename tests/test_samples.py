@@ -5,9 +5,18 @@ import json
 import numpy as np
 import pytest
 from conftest import SAMPLE, gray_levels
-from tolerances import (AUTO_CASE_LEVELS, BACKGROUND_POSITION_M, CAMERA_PX, SAMPLE_AREA, SAMPLE_BETWEEN,
-                        SAMPLE_DIRECTIONAL, SAMPLE_ENVIRONMENT, SAMPLE_ENVIRONMENT_MEAN, SAMPLE_NEAR,
-                        SAMPLE_NEAR_GAIN)
+from tolerances import (
+    AUTO_CASE_LEVELS,
+    BACKGROUND_POSITION_M,
+    CAMERA_PX,
+    SAMPLE_AREA,
+    SAMPLE_BETWEEN,
+    SAMPLE_DIRECTIONAL,
+    SAMPLE_ENVIRONMENT,
+    SAMPLE_ENVIRONMENT_MEAN,
+    SAMPLE_NEAR,
+    SAMPLE_NEAR_GAIN,
+)
 
 import vidcomp as vc
 

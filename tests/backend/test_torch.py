@@ -5,16 +5,23 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-import vidcomp as vc  # noqa: E402
 from conftest import SAMPLE  # noqa: E402
 from imagecompare import assert_images_close  # noqa: E402
-from tolerances import (COMPOSITE_FRACTION, COMPOSITE_LEVELS, DEVICE_WEIGHTS_ABS, DEVICE_WEIGHTS_REL,  # noqa: E402
-                        EDGE_TIE_FRACTION, TORCH_REL)
+from tolerances import (  # noqa: E402
+    COMPOSITE_FRACTION,
+    COMPOSITE_LEVELS,
+    DEVICE_WEIGHTS_ABS,
+    DEVICE_WEIGHTS_REL,
+    EDGE_TIE_FRACTION,
+    TORCH_REL,
+)
+
+import vidcomp as vc  # noqa: E402
 from vidcomp.backend import resolve_device  # noqa: E402
 from vidcomp.backend.torch import TorchRelighter, torch_composite  # noqa: E402
 from vidcomp.composite import composite_fused  # noqa: E402
-from vidcomp.lights import load_lights_jsonl  # noqa: E402
 from vidcomp.io.video import open_source  # noqa: E402
+from vidcomp.lights import load_lights_jsonl  # noqa: E402
 
 DEVICES = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
 
@@ -37,6 +44,7 @@ def test_relight_matches_numpy(statue, device, method):
 @pytest.mark.parametrize("method", ["barycentric", pytest.param("depth", marks=pytest.mark.slow)])
 def test_8bit_store_stays_8bit_and_matches_numpy(statue, device, method):
     import dataclasses
+
     from vidcomp.dataset.stack import Stack8
     ds8 = dataclasses.replace(statue, images=Stack8.encode(statue.images))
     lights = vc.load_lights(SAMPLE / "truth" / "near_1.json")
@@ -96,6 +104,7 @@ def test_depth_geometry_on_the_device_matches_the_cpu_kernel(device, phong10, ph
     on near, far, directional and Lambertian-area lights, a light outside the sampled region (the
     CPU path projects those pixels) and pixels without depth."""
     import copy
+
     from vidcomp.relight.kernels import depth_weights
     from vidcomp.relight.lightset import expand_lights, light_set
     from vidcomp.synthetic import angles_to_dirs

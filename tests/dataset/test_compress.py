@@ -45,6 +45,7 @@ def test_bad_k(phong10):
 def test_pack_compress_cli(small_dataset_dir, tmp_path, capsys):
     import json
     import shutil
+
     from vidcomp.cli import main
     d = tmp_path / "d"
     shutil.copytree(small_dataset_dir, d)

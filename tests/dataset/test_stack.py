@@ -2,8 +2,15 @@
 
 import numpy as np
 import pytest
-from tolerances import (STACK8_DEPTH_ABS, STACK8_DEPTH_REL, STACK8_NEAREST_SLACK, STACK8_PCA_ABS,
-                        STACK8_PCA_REL, STACK8_SUPERPOSE_ABS, STACK8_SUPERPOSE_REL)
+from tolerances import (
+    STACK8_DEPTH_ABS,
+    STACK8_DEPTH_REL,
+    STACK8_NEAREST_SLACK,
+    STACK8_PCA_ABS,
+    STACK8_PCA_REL,
+    STACK8_SUPERPOSE_ABS,
+    STACK8_SUPERPOSE_REL,
+)
 
 from vidcomp import PointLight
 from vidcomp.colour import SRGB8

@@ -33,6 +33,7 @@ def render_frames():
 
 def main():
     import numpy as np
+
     from vidcomp.io import write_image
     for i, img in render_frames().items():
         write_image(HERE / f"statue_{i:04d}.png", img.astype(np.float32) / 255, pixel_format="uint8",

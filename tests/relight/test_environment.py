@@ -1,8 +1,13 @@
 """Environment lighting: one bright spot in the radiance map is one light in that direction."""
 
 import numpy as np
-from tolerances import (ENVIRONMENT_SPOT_REL, ENVIRONMENT_SUM_ABS, ENVIRONMENT_SUM_REL, SUPERPOSITION_ABS,
-                        SUPERPOSITION_REL)
+from tolerances import (
+    ENVIRONMENT_SPOT_REL,
+    ENVIRONMENT_SUM_ABS,
+    ENVIRONMENT_SUM_REL,
+    SUPERPOSITION_ABS,
+    SUPERPOSITION_REL,
+)
 
 from vidcomp import DirectionalLight, EnvironmentLight, relight
 from vidcomp.io import write_image

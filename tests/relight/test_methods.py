@@ -3,10 +3,20 @@
 import numpy as np
 import pytest
 from conftest import gray_levels
-from tolerances import (ANALYTIC_BETWEEN_5DEG, ANALYTIC_NEAR_5DEG_SPHERE, ANALYTIC_NEAR_DEPTH_GAIN,
-                        CONVERGENCE_FACTOR, EXACT_REL, FAR_POINT_AS_DIRECTIONAL_REL, NO_DEPTH_FALLBACK_ABS,
-                        NO_DEPTH_FALLBACK_REL, SUPERPOSITION_ABS, SUPERPOSITION_REL, VERY_FAR_ABS,
-                        VERY_FAR_REL)
+from tolerances import (
+    ANALYTIC_BETWEEN_5DEG,
+    ANALYTIC_NEAR_5DEG_SPHERE,
+    ANALYTIC_NEAR_DEPTH_GAIN,
+    CONVERGENCE_FACTOR,
+    EXACT_REL,
+    FAR_POINT_AS_DIRECTIONAL_REL,
+    NO_DEPTH_FALLBACK_ABS,
+    NO_DEPTH_FALLBACK_REL,
+    SUPERPOSITION_ABS,
+    SUPERPOSITION_REL,
+    VERY_FAR_ABS,
+    VERY_FAR_REL,
+)
 
 from vidcomp import AreaLight, DirectionalLight, InputError, PointLight, relight
 from vidcomp.relight.kernels import CLAMPED, NO_DEPTH, OUTSIDE

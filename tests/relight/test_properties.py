@@ -4,8 +4,15 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from tolerances import (DATASET_POSITION_ABS, DATASET_POSITION_REL, EDGE_CONTINUITY_REL, PROPERTY_SCALE_ABS,
-                        PROPERTY_SCALE_REL, SUPERPOSITION_ABS, SUPERPOSITION_REL)
+from tolerances import (
+    DATASET_POSITION_ABS,
+    DATASET_POSITION_REL,
+    EDGE_CONTINUITY_REL,
+    PROPERTY_SCALE_ABS,
+    PROPERTY_SCALE_REL,
+    SUPERPOSITION_ABS,
+    SUPERPOSITION_REL,
+)
 
 from vidcomp import DirectionalLight, PointLight, relight
 from vidcomp.synthetic import AnalyticScene, angles_to_dirs, make_dataset, quarter_sphere_directions

@@ -29,6 +29,7 @@ def test_auto_picks_cheap_for_far_and_depth_for_near(phong_scene, phong5):
 def test_superposition_subsampled_is_the_full_picture_subsampled(phong10, phong_scene, packed):
     """auto's candidates read only every 4th pixel; those must be the full picture's pixels."""
     import copy
+
     from vidcomp.relight.lightset import expand_lights, light_set
     from vidcomp.relight.relighter import subsampled
     ds = copy.copy(phong10)

@@ -21,7 +21,6 @@ import dataclasses
 import itertools
 import math
 from dataclasses import dataclass
-from functools import cached_property
 
 import numpy as np
 from scipy.spatial import ConvexHull, Delaunay, QhullError, cKDTree
@@ -31,12 +30,12 @@ from .kernels import OUTSIDE, Boundary, Geometry, cell_candidates, cell_index_ma
 __all__ = ["LightTriangulation", "triangulate_lights", "OUTSIDE"]
 
 
-@dataclass
+@dataclass(frozen=True)
 class LightTriangulation:
-    """Triangulated light surface.
+    """Triangulated light surface: the kernels' :class:`Geometry` and the angular sampling step.
 
-    Attributes
-    ----------
+    The geometry's fields read through (``tri.rel``, ``tri.tris``, ...):
+
     center : (3,) float64, metres         sphere centre (the object's centre)
     radius : float, metres
     rel : (N, 3) float64                  light positions minus ``center``
@@ -47,29 +46,24 @@ class LightTriangulation:
     nbr : (T, 3) int32                    triangle across the edge opposite each vertex, -1 at the boundary
     seed : (6 * n * n,) int32             cube-map cell -> a triangle at or near it
     cube_n : int
-    spacing : float, radians              median edge length (the angular sampling step)
     boundary : Boundary                   the region's boundary edges and, per cube-map cell, the edges
                                           nearest to it and how far it lies outside (:func:`_boundary_tables`)
-    """
-    center: np.ndarray
-    radius: float
-    rel: np.ndarray
-    dirs: np.ndarray
-    tris: np.ndarray
-    minv: np.ndarray
-    normal: np.ndarray
-    offset: np.ndarray
-    nbr: np.ndarray
-    seed: np.ndarray
-    cube_n: int
-    spacing: float
-    boundary: Boundary
 
-    @cached_property
-    def geometry(self) -> Geometry:
-        """The same surface as the kernels take it (one typed structure)."""
-        return Geometry(self.center, float(self.radius), self.rel, self.dirs, self.tris, self.minv, self.normal,
-                        self.offset, self.nbr, self.seed, int(self.cube_n), self.boundary)
+    Attributes
+    ----------
+    geometry : Geometry                   all of the above, as the kernels take it
+    spacing : float, radians              median edge length (the angular sampling step)
+    """
+    geometry: Geometry
+    spacing: float
+
+    def __getattr__(self, name):
+        if name == "geometry":  # not set yet (copying, unpickling): no recursion
+            raise AttributeError(name)
+        try:
+            return getattr(self.geometry, name)
+        except AttributeError:
+            raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}") from None
 
     def locate(self, q):
         """Locate directions.
@@ -100,8 +94,9 @@ class LightTriangulation:
         triangulations would differ.  The facets' planes stay the object's.
         """
         rel = np.asarray(positions, np.float64) - self.center
-        return dataclasses.replace(self, tris=np.ascontiguousarray(np.asarray(order)[self.tris].astype(np.int32)),
-                                   rel=rel, dirs=rel / np.linalg.norm(rel, axis=1, keepdims=True))
+        geo = self.geometry._replace(tris=np.ascontiguousarray(np.asarray(order)[self.tris].astype(np.int32)),
+                                     rel=rel, dirs=rel / np.linalg.norm(rel, axis=1, keepdims=True))
+        return dataclasses.replace(self, geometry=geo)
 
 
 def triangulate_lights(positions, center, radius, *, max_circumradius_factor: float = 2.5):
@@ -172,8 +167,8 @@ def triangulate_lights(positions, center, radius, *, max_circumradius_factor: fl
     cube_n = int(np.clip(math.ceil((math.pi / 2) / max(spacing / 2, 1e-4)), 8, 256))
     seed = _build_seeds(dirs, tris, minv, cube_n)
     boundary = _boundary_tables(rel, dirs, tris, minv, nbr, offset, float(radius), cube_n)
-    return LightTriangulation(center, float(radius), rel, dirs, tris, minv, np.ascontiguousarray(normal),
-                              np.ascontiguousarray(offset), nbr, seed, cube_n, spacing, boundary)
+    return LightTriangulation(Geometry(center, float(radius), rel, dirs, tris, minv, np.ascontiguousarray(normal),
+                                       np.ascontiguousarray(offset), nbr, seed, cube_n, boundary), spacing)
 
 
 def _hull_triangles(dirs):

@@ -2,7 +2,7 @@
 
 import numpy as np
 import pytest
-from tolerances import DEPTH_WEIGHTS_ABS, DEPTH_WEIGHTS_REL, DEPTH_WEIGHT_SUM_REL, EDGE_TIE_FRACTION
+from tolerances import DEPTH_WEIGHT_SUM_REL, DEPTH_WEIGHTS_ABS, DEPTH_WEIGHTS_REL, EDGE_TIE_FRACTION
 
 from vidcomp import PointLight
 from vidcomp.synthetic import angles_to_dirs

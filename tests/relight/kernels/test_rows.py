@@ -12,7 +12,7 @@ from vidcomp.synthetic import angles_to_dirs
 def test_depth_subsampled_is_the_full_picture_subsampled(phong10, phong_scene):
     """auto evaluates depth on every 4th pixel; those pixels must be exactly the full picture's."""
     from vidcomp.relight.kernels import depth_relight
-    from vidcomp.relight.lightset import MIN_DISTANCE_FRACTION, expand_lights, light_set
+    from vidcomp.relight.lightset import expand_lights, light_set
     lights = [PointLight(phong_scene.center + 0.3 * phong_scene.light_radius * angles_to_dirs(12.0, 40.0), 1.0),
               PointLight(phong_scene.center + phong_scene.light_radius * angles_to_dirs(0.0, -60.0), 1.0)]
     la = light_set(phong10.triangulation, expand_lights(phong10.triangulation, lights), 1)
@@ -33,7 +33,7 @@ def test_outside_shortcut_gives_the_walks_picture(phong10):
     from vidcomp.relight.lightset import expand_lights, light_set
     tri = phong10.triangulation
     b = tri.boundary
-    walk = dataclasses.replace(tri, boundary=b._replace(cm2=np.full_like(b.cm2, -1.0)))
+    walk = dataclasses.replace(tri, geometry=tri.geometry._replace(boundary=b._replace(cm2=np.full_like(b.cm2, -1.0))))
     la = light_set(phong10.triangulation, expand_lights(phong10.triangulation, [PointLight(phong10.center + [0.05, -0.1, 0.15], 1.0)]), 3)
     a, fa = depth_relight(phong10.images, phong10.points, tri.geometry, la._replace(dmin=0.006))
     c, fc = depth_relight(phong10.images, phong10.points, walk.geometry, la._replace(dmin=0.006))
@@ -50,9 +50,9 @@ def test_outside_runs_give_the_per_pixel_picture(phong10, rgb):
     beyond the light sphere, whose rays miss it (the fixed-distance weights)."""
     import copy
 
-    from vidcomp.relight.kernels import depth_relight, depth_weights
-    from vidcomp.relight.lightset import MIN_DISTANCE_FRACTION, expand_lights, light_set
     from vidcomp.relight.kernels import cell_index_many as _cell_index_many
+    from vidcomp.relight.kernels import depth_relight, depth_weights
+    from vidcomp.relight.lightset import expand_lights, light_set
     ds = copy.copy(phong10)
     if rgb:  # three channels: the runs are gathered contiguously
         ds.images = np.ascontiguousarray(phong10.images * np.array([1.0, 0.6, 0.3], np.float32))
@@ -99,9 +99,10 @@ def test_depth_picture_does_not_depend_on_the_row_bands(phong10, phong_scene, mo
     same picture, every row written once (to rounding: how far an outside run reaches depends on the chunk,
     and a pixel the run does not reach is projected by the scalar path, equal to a few ulps)."""
     import numba
+
     from vidcomp.relight import kernels
     from vidcomp.relight.kernels import _rows
-    from vidcomp.relight.lightset import MIN_DISTANCE_FRACTION, expand_lights, light_set
+    from vidcomp.relight.lightset import expand_lights, light_set
     lights = [PointLight(phong_scene.center + 0.3 * phong_scene.light_radius * angles_to_dirs(12.0, 40.0), 1.0),
               PointLight(phong10.center + [0.05, -0.1, 0.15], 1.0)]  # a near light and one behind the surface
     la = light_set(phong10.triangulation, expand_lights(phong10.triangulation, lights), 3)
