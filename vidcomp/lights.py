@@ -106,6 +106,10 @@ class EnvironmentLight:
 
 
 LIGHT_TYPES = ("point", "directional", "area", "environment")
+# The largest intensity a light may have, in dataset-light units (docs/formats.md section 3.1): a million
+# dataset lights is brighter than any scene a dataset's exposure can record, and keeps every relit
+# value and the shadow ratio's products finite in float32.
+MAX_INTENSITY = 1e6
 
 
 def _vec3(entry, key, where, *, nonzero=False):
@@ -134,8 +138,9 @@ def _intensity(entry, where):
         a = np.array([float(x) for x in v])
     else:
         raise InputError(where, f"'intensity' must be a number or 3 numbers, got {v!r}")
-    if not np.all(np.isfinite(a)) or np.any(a < 0):
-        raise InputError(where, f"'intensity' must be finite and non-negative, got {v!r}")
+    if not np.all(np.isfinite(a)) or np.any(a < 0) or np.any(a > MAX_INTENSITY):
+        raise InputError(where, f"'intensity' must be finite, non-negative and at most {MAX_INTENSITY:g} (dataset "
+                                f"lights), got {v!r}")
     return a
 
 

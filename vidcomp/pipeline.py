@@ -209,8 +209,10 @@ def composite_video(compositor, source, lights_per_frame, sink, *, offset=0, tra
             break
     t0 = time.perf_counter()
     ok = False
+    seen = 0
     try:
         for i, frame in enumerate(pre):
+            seen += 1
             j = i + offset
             if j < 0:
                 continue
@@ -231,6 +233,8 @@ def composite_video(compositor, source, lights_per_frame, sink, *, offset=0, tra
             if bar is not None:
                 bar.update(1)
         else:
+            if seen == 0:  # nothing to composite: an error, not an empty success
+                raise InputError(source.name, "has no decodable frame")
             if source.frames is not None and total_lights is not None and total_lights - offset > stats.frames + start:
                 stats.notes.append(f"the video ended after {stats.frames + start} frames; the lights cover "
                                    f"{total_lights - offset}")

@@ -39,3 +39,42 @@ def test_exr_keeps_hdr_values(tmp_path):
     img = np.array([[[1e6, 7e4, 0.5]]], np.float32)
     write_image(tmp_path / "h.exr", img)
     assert np.array_equal(read_image(tmp_path / "h.exr"), img)
+
+
+def _png_header_only(path, width, height):
+    """A PNG whose header claims ``width`` x ``height`` RGB pixels, with almost no pixel data: 4 KB that would
+    decode to gigabytes."""
+    import struct
+    import zlib
+
+    def chunk(kind, data):
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF)
+    path.write_bytes(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0))
+                     + chunk(b"IDAT", zlib.compress(b"\0" * 4096)) + chunk(b"IEND", b""))
+
+
+def test_too_many_pixels_are_refused_from_the_header(tmp_path, monkeypatch):
+    """A decompression bomb (4 KB claiming 65535 x 65535 pixels: 48 GB as float32) is refused from its header,
+    before a pixel is decoded, by OpenImageIO's own plausibility check or by vidcomp's pixel limit."""
+    from vidcomp.io import images
+    bomb = tmp_path / "bomb.png"
+    _png_header_only(bomb, 65535, 65535)
+    for read in (read_image, images.image_size):
+        with pytest.raises(InputError, match=r"bomb.png: (image is 65535x65535 with 3 channels: more than|"
+                                             r"cannot read image \(png header claims)"):
+            read(bomb)
+    ok = tmp_path / "ok.png"
+    write_image(ok, np.zeros((4, 5, 3), np.float32))
+    assert images.image_size(ok) == (5, 4, 3)
+    monkeypatch.setattr(images, "MAX_PIXELS", 19)  # vidcomp's own limit, on a plausible file
+    for read in (read_image, images.image_size):
+        with pytest.raises(InputError, match=r"ok.png: image is 5x4 with 3 channels: more than 19 pixels"):
+            read(ok)
+
+
+def test_special_files_are_refused_not_waited_on(tmp_path):
+    import os
+    fifo = tmp_path / "frame.exr"
+    os.mkfifo(fifo)
+    with pytest.raises(InputError, match="frame.exr: not a regular file"):
+        read_image(fifo)

@@ -21,3 +21,27 @@ def test_live_source_drops_to_latest_and_counts():
     pre.close()
     assert pre.dropped > 0 and len(got) + pre.dropped == 200
     assert got == sorted(got) and got[-1] == 199   # order kept, the latest frame arrives
+
+
+def test_a_video_without_a_decodable_frame_is_an_error_not_an_empty_success():
+    """The frame loop raises (exit 2 through the CLI) and the sink discards its output."""
+    from fractions import Fraction
+
+    import pytest
+
+    from vidcomp import InputError
+    from vidcomp.io.video import VideoSource
+    from vidcomp.pipeline import composite_video
+
+    class Sink:
+        closed_ok = None
+
+        def write(self, frame):
+            raise AssertionError("nothing to write")
+
+        def close(self, ok=True):
+            Sink.closed_ok = ok
+    source = VideoSource("broken.mp4", 8, 6, Fraction(24), None, False, iter([]))
+    with pytest.raises(InputError, match="broken.mp4: has no decodable frame"):
+        composite_video(object(), source, [[]], Sink(), progress=False)
+    assert Sink.closed_ok is False

@@ -19,7 +19,7 @@ from scipy.spatial import cKDTree
 
 from ..colour import to_linear, validate_transfer
 from ..errors import InputError
-from ..io.images import read_image
+from ..io.images import image_size, read_image
 from ..io.jsonfile import read_json
 from ..relight.triangulation import triangulate_lights
 from .stack import decode_stack
@@ -310,10 +310,10 @@ def _check_duplicates(positions, where):
 
 
 def _read_single(path, height, width, what):
-    img = read_image(path, raw=True)
-    if img.shape[:2] != (height, width):
-        raise InputError(path, f"{what} is {img.shape[1]}x{img.shape[0]}, dataset is {width}x{height}")
-    return img[:, :, 0]
+    w, h, _ = image_size(path)  # from the header: a wrong size is refused before decoding
+    if (h, w) != (height, width):
+        raise InputError(path, f"{what} is {w}x{h}, dataset is {width}x{height}")
+    return read_image(path, raw=True)[:, :, 0]
 
 
 def _load_images(root, image_paths, height, width, color, use_pack):
@@ -326,11 +326,12 @@ def _load_images(root, image_paths, height, width, color, use_pack):
     first = None
     stack = None
     for k, p in enumerate(image_paths):
+        w, h, c = image_size(p)  # from the header: a wrong size is refused before decoding
+        if (h, w) != (height, width):
+            raise InputError(p, f"image is {w}x{h}, dataset.json says {width}x{height}")
+        if c not in (1, 3, 4):
+            raise InputError(p, f"image has {c} channels; 1 or 3 expected")
         img = read_image(p, raw=True)
-        if img.shape[:2] != (height, width):
-            raise InputError(p, f"image is {img.shape[1]}x{img.shape[0]}, dataset.json says {width}x{height}")
-        if img.shape[2] not in (1, 3, 4):
-            raise InputError(p, f"image has {img.shape[2]} channels; 1 or 3 expected")
         img = img[:, :, :3] if img.shape[2] == 4 else img
         if first is None:
             first = img.shape[2]

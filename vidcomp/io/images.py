@@ -19,7 +19,7 @@ import OpenImageIO as oiio
 from ..colour import eotf_inverse_sRGB, to_linear
 from ..errors import InputError
 
-__all__ = ["read_image", "write_image", "atomic_path", "WRITE_FORMATS"]
+__all__ = ["read_image", "image_size", "write_image", "atomic_path", "MAX_PIXELS", "WRITE_FORMATS"]
 
 _FLOAT_FORMATS = {"half", "float", "double"}
 
@@ -33,6 +33,37 @@ WRITE_FORMATS = {
     ".tiff": ("float", "linear"),
     ".hdr": ("float", "linear"),
 }
+
+
+# The most pixels an image may have: Pillow's decompression-bomb error threshold (2 x 89,478,485), an
+# anchor other tools share; checked from the file's header before any pixel is decoded.  8K UHD
+# (7680 x 4320) is a fifth of it.
+MAX_PIXELS = 178_956_970
+
+
+def _open(path):
+    """An OpenImageIO input for a regular file whose header is within :data:`MAX_PIXELS`, and its spec."""
+    p = os.fspath(path)
+    if not os.path.exists(p):
+        raise InputError(path, "no such file")
+    if not os.path.isfile(p):
+        raise InputError(path, "not a regular file")
+    inp = oiio.ImageInput.open(p)
+    if inp is None:
+        raise InputError(path, f"cannot read image ({_first_line(oiio.geterror())})")
+    spec = inp.spec()
+    if spec.width <= 0 or spec.height <= 0 or spec.nchannels <= 0 or spec.width * spec.height > MAX_PIXELS:
+        inp.close()
+        raise InputError(path, f"image is {spec.width}x{spec.height} with {spec.nchannels} channels: "
+                               f"more than {MAX_PIXELS:,} pixels, or empty")
+    return inp, spec
+
+
+def image_size(path) -> tuple[int, int, int]:
+    """(width, height, channels) of an image file, from its header (no pixel is decoded)."""
+    inp, spec = _open(path)
+    inp.close()
+    return spec.width, spec.height, spec.nchannels
 
 
 def read_image(path, *, transfer: str | None = None, raw: bool = False) -> np.ndarray:
@@ -51,16 +82,11 @@ def read_image(path, *, transfer: str | None = None, raw: bool = False) -> np.nd
     Returns
     -------
     image : (H, W, C) float32, linear
-        Non-finite values (NaN, inf) are kept for the caller to judge.
+        Non-finite values (NaN, inf) are kept for the caller to judge.  An image of more than
+        :data:`MAX_PIXELS` pixels is refused from its header, before decoding.
     """
-    p = os.fspath(path)
-    if not os.path.isfile(p):
-        raise InputError(path, "no such file")
-    inp = oiio.ImageInput.open(p)
-    if inp is None:
-        raise InputError(path, f"cannot read image ({_first_line(oiio.geterror())})")
+    inp, spec = _open(path)
     try:
-        spec = inp.spec()
         pixels = inp.read_image(0, 0, 0, spec.nchannels, "float")
         if pixels is None or (hasattr(inp, "has_error") and inp.has_error):
             raise InputError(path, f"cannot decode image ({_first_line(inp.geterror())})")

@@ -13,6 +13,8 @@ __all__ = ["read_json", "read_text"]
 def read_text(path, *, missing: str = "no such file") -> str:
     """A text file's contents; any failure is an InputError naming it (``missing``: the no-file message)."""
     path = Path(path)
+    if path.exists() and not path.is_file():  # a FIFO or a device would block or never end
+        raise InputError(path, "not a regular file")
     try:
         return path.read_text()
     except FileNotFoundError:
