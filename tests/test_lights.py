@@ -16,3 +16,11 @@ def test_intensity_outside_its_range_is_refused(intensity):
 def test_intensity_at_the_limit_is_accepted():
     (light,) = parse_lights([{"type": "directional", "direction": [0, 0, 1], "intensity": MAX_INTENSITY}])
     assert light.intensity[0] == MAX_INTENSITY
+
+
+def test_numbers_beyond_float64_are_refused_not_overflowed():
+    """JSON integers have no size limit: 10**400 is not a finite number (it raised OverflowError)."""
+    with pytest.raises(InputError, match="'position' must be a list of 3 numbers"):
+        parse_lights([{"type": "point", "position": [10 ** 400, 0, 1]}], "lights[0]")
+    with pytest.raises(InputError, match="'intensity' must be finite"):
+        parse_lights([{"type": "point", "position": [0, 0, 1], "intensity": 10 ** 400}], "lights[0]")

@@ -27,6 +27,16 @@ class InputError(VidcompError, ValueError):
     """
 
     def __init__(self, where, what: str):
-        self.where = os.fspath(where) if isinstance(where, os.PathLike) else str(where)
-        self.what = what
-        super().__init__(f"{self.where}: {what}")
+        self.where = _printable(os.fspath(where) if isinstance(where, os.PathLike) else str(where), MAX_WHERE)
+        self.what = _printable(str(what), MAX_WHAT)
+        super().__init__(f"{self.where}: {self.what}")
+
+
+# An error is one line a person reads: a file name or a value quoted from a file is cut to this many
+# characters, and control characters are escaped (a 100 MB string or a NUL byte stays out of the terminal).
+MAX_WHERE, MAX_WHAT = 300, 500
+
+
+def _printable(text: str, limit: int) -> str:
+    text = "".join(c if c.isprintable() else repr(c)[1:-1] for c in text)
+    return text if len(text) <= limit else f"{text[:limit]}... ({len(text):,} characters)"

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .check import finite_number
 from .errors import InputError
 from .io.jsonfile import read_json, read_text
 
@@ -118,7 +119,7 @@ def _vec3(entry, key, where, *, nonzero=False):
         raise InputError(where, f"'{key}' must be a list of 3 numbers, got {v!r}")
     try:
         a = np.array([float(x) for x in v], dtype=np.float64)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):  # (an int beyond float64's range is not finite)
         raise InputError(where, f"'{key}' must be a list of 3 numbers, got {v!r}") from None
     if not np.all(np.isfinite(a)):
         raise InputError(where, f"'{key}' is not finite: {v!r}")
@@ -129,15 +130,12 @@ def _vec3(entry, key, where, *, nonzero=False):
 
 def _intensity(entry, where):
     v = entry.get("intensity", 1.0)
-    if isinstance(v, bool):
+    scalar = isinstance(v, (int, float)) and not isinstance(v, bool)
+    if not scalar and not (isinstance(v, (list, tuple)) and len(v) == 3
+                           and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v)):
         raise InputError(where, f"'intensity' must be a number or 3 numbers, got {v!r}")
-    if isinstance(v, (int, float)):
-        a = np.array([float(v)])
-    elif isinstance(v, (list, tuple)) and len(v) == 3 and all(
-            isinstance(x, (int, float)) and not isinstance(x, bool) for x in v):
-        a = np.array([float(x) for x in v])
-    else:
-        raise InputError(where, f"'intensity' must be a number or 3 numbers, got {v!r}")
+    values = [v] if scalar else v
+    a = np.array([float(x) if finite_number(x) else np.inf for x in values])
     if not np.all(np.isfinite(a)) or np.any(a < 0) or np.any(a > MAX_INTENSITY):
         raise InputError(where, f"'intensity' must be finite, non-negative and at most {MAX_INTENSITY:g} (dataset "
                                 f"lights), got {v!r}")

@@ -43,6 +43,8 @@ def test_loads(ds_dir):
     (lambda d: d.update(lights=d["lights"][:2]), "at least 3 lights"),
     (lambda d: d["lights"][3].update(position=[float("nan"), 0, 0]), r"lights\[3\].*not finite"),
     (lambda d: d["lights"][3].update(position=[1, 2]), r"lights\[3\].*3 numbers"),
+    (lambda d: d["lights"][3].update(position=[10 ** 400, 0, 0]), r"lights\[3\].*not finite"),  # beyond float64
+    (lambda d: d["intrinsics"].update(fx=10 ** 400), "'fx' must be a finite number"),
     (lambda d: d["lights"][5].update(position=d["lights"][4]["position"]), r"lights\[4\] and lights\[5\] have the same position"),
     (lambda d: d["lights"][0].update(image="../escape.exr"), "leads outside the dataset directory"),
     (lambda d: d["lights"][0].update(image="/etc/passwd"), "absolute path"),

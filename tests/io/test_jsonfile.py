@@ -23,3 +23,12 @@ def test_missing_and_malformed(tmp_path):
     (tmp_path / "bad.json").write_text("{\n  \"a\": 1,\n}")
     with pytest.raises(InputError, match=r"bad.json: not valid JSON \(line 3"):
         read_json(tmp_path / "bad.json")
+
+
+def test_deep_nesting_and_nul_bytes_are_input_errors(tmp_path):
+    deep = tmp_path / "lights.json"
+    deep.write_text("[" * 100_000 + "]" * 100_000)
+    with pytest.raises(InputError, match="lights.json: not valid JSON here \\(nested too deep\\)"):
+        read_json(deep)
+    with pytest.raises(InputError, match=r"a\\x00b.json: cannot read"):
+        read_text(tmp_path / "a\0b.json")

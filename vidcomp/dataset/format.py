@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial import cKDTree
 
+from ..check import finite_number
 from ..colour import to_linear, validate_transfer
 from ..errors import InputError
 from ..io.images import image_size, read_image
@@ -153,7 +154,7 @@ def fit_sphere(positions) -> tuple[np.ndarray, float]:
 
 def _number(doc, key, where, *, positive=False):
     v = doc.get(key)
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+    if not finite_number(v):
         raise InputError(where, f"'{key}' must be a finite number, got {v!r}")
     if positive and v <= 0:
         raise InputError(where, f"'{key}' must be positive, got {v!r}")
@@ -236,7 +237,7 @@ def load_dataset(path, *, images: bool = True, use_pack: bool = True, compressed
         if (not isinstance(pos, list) or len(pos) != 3
                 or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in pos)):
             raise InputError(where, f"'position' must be 3 numbers, got {pos!r}")
-        if not all(math.isfinite(x) for x in pos):
+        if not all(finite_number(x) for x in pos):
             raise InputError(where, f"'position' is not finite: {pos!r}")
         positions[k] = pos
         image_paths.append(_inside(root, e["image"], where, "image"))
@@ -254,8 +255,7 @@ def load_dataset(path, *, images: bool = True, use_pack: bool = True, compressed
         if not isinstance(surface, dict) or surface.get("kind") != "sphere":
             raise InputError(ws, f"'kind' must be 'sphere', got {surface.get('kind') if isinstance(surface, dict) else surface!r}")
         c = surface.get("center")
-        if not isinstance(c, list) or len(c) != 3 or not all(
-                isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x) for x in c):
+        if not isinstance(c, list) or len(c) != 3 or not all(finite_number(x) for x in c):
             raise InputError(ws, f"'center' must be 3 finite numbers, got {c!r}")
         center = np.array(c, dtype=np.float64)
         radius = _number(surface, "radius", ws, positive=True)

@@ -19,7 +19,7 @@ def read_text(path, *, missing: str = "no such file") -> str:
         return path.read_text()
     except FileNotFoundError:
         raise InputError(path, missing) from None
-    except (OSError, UnicodeDecodeError) as exc:
+    except (OSError, UnicodeDecodeError, ValueError) as exc:  # (ValueError: a NUL byte in the path)
         raise InputError(path, f"cannot read ({exc.__class__.__name__})") from None
 
 
@@ -30,3 +30,5 @@ def read_json(path, *, missing: str = "no such file"):
         return json.loads(text)
     except json.JSONDecodeError as exc:
         raise InputError(path, f"not valid JSON (line {exc.lineno}: {exc.msg})") from None
+    except RecursionError:
+        raise InputError(path, "not valid JSON here (nested too deep)") from None
