@@ -14,6 +14,7 @@ from tolerances import BACKGROUND_ORDER_LEVELS, GOLDEN
 
 import vidcomp as vc
 from vidcomp.cli import main
+from vidcomp.io import read_image
 from vidcomp.io.video import open_source
 from vidcomp.lights import load_lights_jsonl
 
@@ -239,3 +240,37 @@ def test_background_matched_by_position_in_any_order(tmp_path):
     (d / "background" / "dataset.json").write_text(json.dumps(doc))
     with pytest.raises(vc.InputError, match=r"no light within 1 mm of the object dataset's lights\[\d+\]"):
         Compositor(ds, vc.load_dataset(ds.background))
+
+
+def test_resume_after_a_negative_offset_keys_on_output_frames(tmp_path):
+    """With --offset -2 output frame k is video frame k + 2: a resumed run writes each missing output frame,
+    identical to the uninterrupted run's."""
+    seq = tmp_path / "seq"
+    seq.mkdir()
+    pattern = str(seq / "%04d.png")
+    argv = ["composite", "--dataset", str(SAMPLE / "dataset"), "--video", FRAMES, "--lights", LIGHTS,
+            "--method", "barycentric", "--offset", "-2", "--no-progress", "-o", pattern]
+    assert main(argv) == 0
+    full = {k: read_image(pattern % k, raw=True) for k in range(22)}
+    assert not Path(pattern % 22).exists()
+    for k in range(9, 22):
+        Path(pattern % k).unlink()
+    assert main(argv + ["--resume"]) == 0
+    assert sorted(p.name for p in seq.glob("*.png")) == [f"{k:04d}.png" for k in range(22)]
+    assert all(np.array_equal(read_image(pattern % k, raw=True), full[k]) for k in range(22))
+
+
+def test_unwritable_outputs_are_refused_before_any_work(tmp_path, capsys):
+    """An output that is a directory, or in a directory that does not exist, is refused before the datasets
+    are read (here the dataset does not even exist: the output's error comes first)."""
+    (tmp_path / "out.mp4").mkdir()
+    for out, match in ((tmp_path / "out.mp4", "out.mp4: is a directory"),
+                       (tmp_path / "none" / "o.mp4", "output directory"),
+                       (tmp_path / "none" / "%04d.png", "output directory")):
+        assert main(["composite", "--dataset", str(tmp_path / "nowhere"), "--video", FRAMES, "--lights", LIGHTS,
+                     "-o", str(out)]) == 2
+        assert match in capsys.readouterr().err
+    (tmp_path / "img.exr").mkdir()
+    assert main(["relight", str(tmp_path / "nowhere"), "--lights", str(SAMPLE / "truth" / "near_0.json"),
+                 "-o", str(tmp_path / "img.exr")]) == 2
+    assert "img.exr: is a directory" in capsys.readouterr().err

@@ -33,7 +33,7 @@ from .composite import composite_fused, decode_u8, feather
 from .dataset import decode_stack, load_dataset, match_background, pack_compressed, pack_dataset
 from .errors import InputError
 from .io.images import WRITE_FORMATS, atomic_path, read_image, write_image
-from .io.video import Prefetcher, is_pattern, open_sink, open_source
+from .io.video import Prefetcher, check_sink, is_pattern, open_sink, open_source
 from .lights import DirectionalLight, PointLight, load_lights, load_lights_jsonl
 from .probe import ProbeStage, load_lens, save_lens
 from .probe.calibrate import calibrate, match_rotation
@@ -189,7 +189,9 @@ def composite_video(compositor, source, lights_per_frame, sink, *, offset=0, tra
 
     ``lights_per_frame`` (any iterable of per-frame light lists; its ``frames``
     or ``len`` is used when known) lights video frame ``i`` with its entry
-    ``i + offset``.  Frames before ``start`` are skipped (``--resume``).  The
+    ``i + offset``.  Output frames before ``start`` are skipped (``--resume``;
+    output frame 0 is the first video frame with lights: ``-offset`` for a
+    negative offset).  The
     sink is closed in every case: on KeyboardInterrupt it keeps the frames
     done (a valid, playable file).
     """
@@ -220,7 +222,7 @@ def composite_video(compositor, source, lights_per_frame, sink, *, offset=0, tra
             if lights is None:
                 stats.notes.append(f"the lights cover {j} frames; the video has more: stopped at frame {i}")
                 break
-            if i < start:
+            if i + min(offset, 0) < start:  # the output frame this video frame makes is done (--resume)
                 continue
             if frame.shape[:2] != (compositor.ds.height, compositor.ds.width):
                 raise InputError(source.name, f"frame is {frame.shape[1]}x{frame.shape[0]}, the dataset is "
@@ -304,6 +306,7 @@ def composite(job: CompositeJob):
     """Run a composite job: returns (RunStats, Compositor)."""
     if job.resume and not is_pattern(job.output):
         raise InputError(job.output, "--resume needs an image-sequence output (out/%04d.png)")
+    check_sink(job.output)  # before any work: the output must be writable where it can be told
     if job.method not in METHODS:
         raise InputError("--method", f"unknown method {job.method!r}; valid: {', '.join(METHODS)}")
     device = resolve_device(job.device)
@@ -351,6 +354,11 @@ def relight_image(dataset, lights, output, *, method="auto", tolerance=AUTO_TOLE
     out = Path(output)
     if out.suffix.lower() not in WRITE_FORMATS:
         raise InputError(out, f"unknown output format {out.suffix or '(none)'}; valid: {', '.join(WRITE_FORMATS)}")
+    for path in (out, Path(flags) if flags else None):
+        if path is not None and path.is_dir():
+            raise InputError(path, "is a directory")
+        if path is not None and not (path.parent if str(path.parent) else Path(".")).is_dir():
+            raise InputError(path, f"output directory {path.parent} does not exist")
     if flags and Path(flags).suffix.lower() not in (".png", ".tif", ".tiff"):
         raise InputError(flags, "flags image must be .png or .tif")
     if not (tolerance >= 0):

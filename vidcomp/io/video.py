@@ -204,21 +204,31 @@ class _SequenceSink:
         pass
 
 
-def open_sink(spec: str, width, height, fps, *, crf=18, start=0):
-    """A video file (by extension) or an image sequence (printf pattern)."""
+def check_sink(spec: str) -> None:
+    """Refuse an output a sink could not write, before any work is done: an unknown format, a missing
+    directory, a path that is a directory."""
     spec = str(spec)
     if is_pattern(spec):
         d = os.path.dirname(spec) or "."
         if not os.path.isdir(d):
             raise InputError(spec, f"output directory {d} does not exist")
-        return _SequenceSink(spec, start)
+        return
     path = Path(spec)
     if path.suffix.lower() not in _VIDEO_EXT:
         raise InputError(spec, f"unknown video format {path.suffix or '(none)'}; valid: "
                                f"{', '.join(sorted(_VIDEO_EXT))} or an image pattern like out/%04d.png")
     if not (path.parent if str(path.parent) else Path(".")).is_dir():
         raise InputError(spec, f"output directory {path.parent} does not exist")
-    return _VideoSink(path, width, height, fps, crf)
+    if path.is_dir():
+        raise InputError(spec, "is a directory")
+
+
+def open_sink(spec: str, width, height, fps, *, crf=18, start=0):
+    """A video file (by extension) or an image sequence (printf pattern), checked by :func:`check_sink`."""
+    check_sink(spec)
+    if is_pattern(str(spec)):
+        return _SequenceSink(str(spec), start)
+    return _VideoSink(Path(spec), width, height, fps, crf)
 
 
 class Prefetcher:
