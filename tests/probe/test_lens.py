@@ -71,3 +71,47 @@ def test_image_circle_from_the_file(tmp_path):
     end = text.index("circle_radius")
     (tmp_path / "b.yaml").write_text(text[:start] + "circle_center: [ 161.0, 157.0 ]\n" + text[end:])
     assert load_lens(tmp_path / "b.yaml").circle == ((161.0, 157.0), 150.0)
+
+
+SAMPLE_LENS = __import__("conftest").ROOT / "calib" / "statue_probe.yaml"
+
+
+@pytest.mark.parametrize("edit, match", [
+    (lambda t: t.replace("K: !!opencv-matrix", "K_old: !!opencv-matrix") + "K: [1, 2, 3]\n", "'K'"),
+    (lambda t: t.replace("image_width: 256", "image_width: .inf"), "image size"),
+    (lambda t: t.replace("image_width: 256", "image_width: .nan"), "image size"),
+    (lambda t: t.replace("image_width: 256", "image_width: 1e9"), "image size"),
+    (lambda t: t.replace("model: fisheye", "model: omnidir") + "xi: []\n", "'xi'"),
+    (lambda t: t.replace("model: fisheye", "model: omnidir") + "xi: -1.0\n", "'xi' must be finite"),
+    (lambda t: t.replace("-0.02,", ".nan,"), "'D' must hold 4 finite"),
+    (lambda t: t.replace("model: fisheye", "model: [fisheye]"), "model"),
+    (lambda t: "{{{{ not yaml", "not an OpenCV FileStorage YAML file|missing"),
+])
+def test_malformed_lens_files_are_input_errors(tmp_path, edit, match):
+    """Nodes of the wrong type or value are refused naming the file, never an exception from OpenCV or numpy."""
+    bad = tmp_path / "lens.yaml"
+    bad.write_text(edit(SAMPLE_LENS.read_text()))
+    with pytest.raises(InputError, match=f"lens.yaml: .*({match})"):
+        load_lens(bad)
+
+
+def test_mutated_lens_files_load_or_are_refused(tmp_path):
+    """A small mutation fuzz (OpenEXR's style: bytes overwritten in a sliding window, up to 10 % of the file):
+    every mutant either loads or raises InputError."""
+    rng = np.random.default_rng(7)
+    good = SAMPLE_LENS.read_bytes()
+    outcomes = {"loaded": 0, "refused": 0}
+    for case in range(300):
+        data = bytearray(good)
+        n = int(rng.integers(1, max(2, len(data) // 10)))
+        start = int(rng.integers(0, len(data) - n))
+        data[start:start + n] = rng.integers(0, 256, n, dtype=np.uint8).tobytes() if case % 2 else \
+            bytes(rng.choice(list(b"0123456789.-+eE:[], \n!abcinfn"), n))
+        p = tmp_path / f"m{case}.yaml"
+        p.write_bytes(bytes(data))
+        try:
+            load_lens(p)
+            outcomes["loaded"] += 1
+        except InputError:
+            outcomes["refused"] += 1
+    assert outcomes["refused"] > 0 and sum(outcomes.values()) == 300

@@ -35,7 +35,7 @@ import cv2
 import numpy as np
 
 from ..errors import InputError
-from ..io.images import atomic_path
+from ..io.images import MAX_PIXELS, atomic_path
 from ..io.jsonfile import read_text
 
 __all__ = ["Lens", "load_lens", "save_lens", "MODELS"]
@@ -189,10 +189,12 @@ def load_lens(path) -> Lens:
     text = re.sub(r"^%YAML[ :]1\.\d", "%YAML:1.0", text.lstrip(), count=1)
     try:
         fs = cv2.FileStorage(text, cv2.FILE_STORAGE_READ | cv2.FILE_STORAGE_MEMORY)
-    except cv2.error:
+    except (cv2.error, SystemError):  # (OpenCV's parser raises either on malformed text)
         raise InputError(path, "not an OpenCV FileStorage YAML file") from None
+    reading = ["the file"]  # the key being read, for the error when a node has the wrong type or value
     try:
         def node(key, required=True):
+            reading[0] = f"'{key}'"
             n = fs.getNode(key)
             if n.empty() or n.isNone():
                 if required:
@@ -203,34 +205,41 @@ def load_lens(path) -> Lens:
         model = node("model").string()
         if model not in MODELS:
             raise InputError(path, f"unknown model {model!r}; valid: {', '.join(MODELS)}")
-        size = (int(node("image_width").real()), int(node("image_height").real()))
-        if size[0] <= 0 or size[1] <= 0:
-            raise InputError(path, f"image size {size} is not positive")
+        w, h = node("image_width").real(), node("image_height").real()
+        if not (0 < w and 0 < h and w * h <= MAX_PIXELS):
+            raise InputError(path, f"image size {w} x {h} must be positive and at most {MAX_PIXELS:,} pixels")
+        size = (int(w), int(h))
         K = node("K").mat()
         if K is None or K.shape != (3, 3):
             raise InputError(path, f"'K' must be a 3x3 matrix, got {None if K is None else K.shape}")
         D = node("D").mat()
-        if D is None or D.size != 4:
-            raise InputError(path, f"'D' must hold 4 coefficients, got {None if D is None else D.size}")
+        if D is None or D.size != 4 or not np.all(np.isfinite(D)):
+            raise InputError(path, f"'D' must hold 4 finite coefficients, got {None if D is None else D.size}")
         xi = 0.0
         if model == "omnidir":
             n = node("xi")
             xi = float(n.real()) if n.isReal() or n.isInt() else float(np.asarray(n.mat()).ravel()[0])
+            if not (math.isfinite(xi) and xi >= 0):
+                raise InputError(path, f"'xi' must be finite and non-negative, got {xi}")
         R = np.eye(3)
         n = node("R", required=False)
         if n is not None:
             R = n.mat()
-            if R is None or R.shape != (3, 3) or not np.allclose(R @ R.T, np.eye(3), atol=1e-4) \
-                    or np.linalg.det(R) < 0:
+            if R is None or R.shape != (3, 3) or not np.all(np.isfinite(R)) \
+                    or not np.allclose(R @ R.T, np.eye(3), atol=1e-4) or np.linalg.det(R) < 0:
                 raise InputError(path, "'R' must be a 3x3 rotation matrix")
         circle = None
         c, r = node("circle_center", required=False), node("circle_radius", required=False)
         if c is not None and r is not None:
             # an opencv-matrix (what save_lens writes) or a plain [u, v] list
             cc = np.ravel(c.mat()) if c.isMap() else np.array([c.at(0).real(), c.at(1).real()])
-            if cc.size != 2 or not np.all(np.isfinite(cc)) or not r.real() > 0:
+            if cc.size != 2 or not np.all(np.isfinite(cc)) or not 0 < r.real() < math.inf:
                 raise InputError(path, "'circle_center' must be [u, v] and 'circle_radius' positive")
             circle = ((float(cc[0]), float(cc[1])), float(r.real()))
+    except (cv2.error, SystemError, TypeError, ValueError, OverflowError, IndexError, AttributeError) as exc:
+        if isinstance(exc, InputError):
+            raise
+        raise InputError(path, f"{reading[0]} has the wrong type or value ({exc.__class__.__name__})") from None
     finally:
         fs.release()
     K = np.asarray(K, np.float64)
