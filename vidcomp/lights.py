@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .check import finite_number
+from .check import MAX_METRES, finite_number
 from .errors import InputError
 from .io.jsonfile import read_json, read_text
 
@@ -121,8 +121,8 @@ def _vec3(entry, key, where, *, nonzero=False):
         a = np.array([float(x) for x in v], dtype=np.float64)
     except (TypeError, ValueError, OverflowError):  # (an int beyond float64's range is not finite)
         raise InputError(where, f"'{key}' must be a list of 3 numbers, got {v!r}") from None
-    if not np.all(np.isfinite(a)):
-        raise InputError(where, f"'{key}' is not finite: {v!r}")
+    if not np.all(np.isfinite(a)) or np.any(np.abs(a) > MAX_METRES):
+        raise InputError(where, f"'{key}' is not finite or beyond {MAX_METRES:g} m: {v!r}")
     if nonzero and np.linalg.norm(a) == 0:
         raise InputError(where, f"'{key}' must not be the zero vector")
     return a

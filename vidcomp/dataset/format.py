@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ..check import finite_number
+from ..check import MAX_METRES, MAX_PIXELS_ALONG, finite_number
 from ..colour import to_linear, validate_transfer
 from ..errors import InputError
 from ..io.images import image_size, read_image
@@ -152,10 +152,10 @@ def fit_sphere(positions) -> tuple[np.ndarray, float]:
     return c, float(math.sqrt(r2))
 
 
-def _number(doc, key, where, *, positive=False):
+def _number(doc, key, where, *, positive=False, limit=float("inf")):
     v = doc.get(key)
-    if not finite_number(v):
-        raise InputError(where, f"'{key}' must be a finite number, got {v!r}")
+    if not finite_number(v, limit):
+        raise InputError(where, f"'{key}' must be a finite number of magnitude at most {limit:g}, got {v!r}")
     if positive and v <= 0:
         raise InputError(where, f"'{key}' must be positive, got {v!r}")
     return float(v)
@@ -217,8 +217,8 @@ def load_dataset(path, *, images: bool = True, use_pack: bool = True, compressed
     intr = doc["intrinsics"]
     if not isinstance(intr, dict):
         raise InputError(w, "'intrinsics' must be an object with fx, fy, cx, cy")
-    fx, fy = (_number(intr, k, f"{w}: intrinsics", positive=True) for k in ("fx", "fy"))
-    cx, cy = (_number(intr, k, f"{w}: intrinsics") for k in ("cx", "cy"))
+    fx, fy = (_number(intr, k, f"{w}: intrinsics", positive=True, limit=MAX_PIXELS_ALONG) for k in ("fx", "fy"))
+    cx, cy = (_number(intr, k, f"{w}: intrinsics", limit=MAX_PIXELS_ALONG) for k in ("cx", "cy"))
     K = np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
     color = validate_transfer(doc.get("color", "linear"), f"{w}: color")
 
@@ -237,8 +237,8 @@ def load_dataset(path, *, images: bool = True, use_pack: bool = True, compressed
         if (not isinstance(pos, list) or len(pos) != 3
                 or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in pos)):
             raise InputError(where, f"'position' must be 3 numbers, got {pos!r}")
-        if not all(finite_number(x) for x in pos):
-            raise InputError(where, f"'position' is not finite: {pos!r}")
+        if not all(finite_number(x, MAX_METRES) for x in pos):
+            raise InputError(where, f"'position' is not finite or farther than {MAX_METRES:g} m: {pos!r}")
         positions[k] = pos
         image_paths.append(_inside(root, e["image"], where, "image"))
     _check_duplicates(positions, w)
@@ -255,10 +255,10 @@ def load_dataset(path, *, images: bool = True, use_pack: bool = True, compressed
         if not isinstance(surface, dict) or surface.get("kind") != "sphere":
             raise InputError(ws, f"'kind' must be 'sphere', got {surface.get('kind') if isinstance(surface, dict) else surface!r}")
         c = surface.get("center")
-        if not isinstance(c, list) or len(c) != 3 or not all(finite_number(x) for x in c):
-            raise InputError(ws, f"'center' must be 3 finite numbers, got {c!r}")
+        if not isinstance(c, list) or len(c) != 3 or not all(finite_number(x, MAX_METRES) for x in c):
+            raise InputError(ws, f"'center' must be 3 finite numbers within {MAX_METRES:g} m, got {c!r}")
         center = np.array(c, dtype=np.float64)
-        radius = _number(surface, "radius", ws, positive=True)
+        radius = _number(surface, "radius", ws, positive=True, limit=MAX_METRES)
         fitted = False
     off = np.abs(np.linalg.norm(positions - center, axis=1) - radius) / radius
     if np.any(np.linalg.norm(positions - center, axis=1) < 1e-9):
