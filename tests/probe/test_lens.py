@@ -85,7 +85,7 @@ SAMPLE_LENS = __import__("conftest").ROOT / "calib" / "statue_probe.yaml"
     (lambda t: t.replace("model: fisheye", "model: omnidir") + "xi: -1.0\n", "'xi' must be finite"),
     (lambda t: t.replace("-0.02,", ".nan,"), "'D' must hold 4 finite"),
     (lambda t: t.replace("model: fisheye", "model: [fisheye]"), "model"),
-    (lambda t: "{{{{ not yaml", "not an OpenCV FileStorage YAML file|missing"),
+    (lambda t: "{{{{ not yaml", "is not a line of a lens file"),
 ])
 def test_malformed_lens_files_are_input_errors(tmp_path, edit, match):
     """Nodes of the wrong type or value are refused naming the file, never an exception from OpenCV or numpy."""

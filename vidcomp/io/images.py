@@ -50,7 +50,7 @@ def _open(path):
         raise InputError(path, "not a regular file")
     inp = oiio.ImageInput.open(p)
     if inp is None:
-        raise InputError(path, f"cannot read image ({_first_line(oiio.geterror())})")
+        raise InputError(path, f"cannot read image ({_error(oiio)})")
     spec = inp.spec()
     if spec.width <= 0 or spec.height <= 0 or spec.nchannels <= 0 or spec.width * spec.height > MAX_PIXELS:
         inp.close()
@@ -89,7 +89,7 @@ def read_image(path, *, transfer: str | None = None, raw: bool = False) -> np.nd
     try:
         pixels = inp.read_image(0, 0, 0, spec.nchannels, "float")
         if pixels is None or (hasattr(inp, "has_error") and inp.has_error):
-            raise InputError(path, f"cannot decode image ({_first_line(inp.geterror())})")
+            raise InputError(path, f"cannot decode image ({_error(inp)})")
         is_float = str(spec.format) in _FLOAT_FORMATS
     finally:
         inp.close()
@@ -167,7 +167,7 @@ def write_image(path, image, *, pixel_format: str | None = None, transfer: str |
     with atomic_path(path) as tmp:
         out = oiio.ImageOutput.create(os.fspath(tmp))
         if out is None:
-            raise InputError(path, f"cannot write image ({_first_line(oiio.geterror())})")
+            raise InputError(path, f"cannot write image ({_error(oiio)})")
         spec = oiio.ImageSpec(w, h, c, fmt)
         if ext == ".exr":
             spec.attribute("compression", "zip")
@@ -176,9 +176,13 @@ def write_image(path, image, *, pixel_format: str | None = None, transfer: str |
         ok = out.open(os.fspath(tmp), spec) and out.write_image(img)
         out.close()
         if not ok:
-            raise OSError(f"{path}: cannot write image ({_first_line(out.geterror())})")
+            raise OSError(f"{path}: cannot write image ({_error(out)})")
 
 
-def _first_line(msg) -> str:
-    msg = str(msg or "").strip()
+def _error(source) -> str:
+    """The first line of OpenImageIO's error message from ``source`` (the module, an input or an output)."""
+    try:
+        msg = str(source.geterror() or "").strip()
+    except UnicodeDecodeError:  # a corrupt file's text quoted in the message
+        return "its message holds undecodable bytes"
     return msg.splitlines()[0] if msg else "unknown reason"

@@ -182,10 +182,38 @@ def _undistort_radtan(a, b, D, iters=30):
 
 # ----- the YAML file (OpenCV FileStorage) --------------------------------------------------------
 
+_NUM = r"[-+]?(?:\d+(?:\.\d*)?(?:[eE][-+]?\d+)?|\.\d+(?:[eE][-+]?\d+)?|\.(?:inf|Inf|INF|nan|NaN|NAN))"
+_LIST = rf"{_NUM}(?:[ \t]*,[ \t]*{_NUM}){{0,63}}"  # numbers separated by commas: one way to match each line
+# The lines a lens file may hold (what cv2.FileStorage writes, and the plain lists docs/formats.md allows).
+# OpenCV's YAML parser can corrupt the heap on malformed text (glibc then aborts the process), so text is
+# only given to it once every line is one of these.
+_LENS_LINE = re.compile(rf"""
+    %YAML[ :]1\.\d | ---
+  | [ \t]*(?:\#.*)?
+  | [A-Za-z_]\w{{0,63}}:[ \t]*(?:{_NUM}|!!opencv-matrix|"?[A-Za-z][\w.\-]{{0,63}}"?
+                              |\[[ \t]*(?:{_LIST})?[ \t]*\])?[ \t]*(?:\#.*)?
+  | [ \t]+(?:rows|cols):[ \t]*\d{{1,2}}
+  | [ \t]+dt:[ \t]*[a-z]
+  | [ \t]+data:[ \t]*\[[ \t]*(?:{_LIST})?[ \t]*,?[ \t]*\]?
+  | [ \t]+{_LIST}[ \t]*,?[ \t]*\]?
+""", re.X)
+MAX_LENS_BYTES = 65536
+MAX_LENS_LINE = 256  # characters (OpenCV writes lines under 100)
+
+
+def _check_lens_text(text: str, path) -> None:
+    if len(text) > MAX_LENS_BYTES or not text.isascii():
+        raise InputError(path, f"not a lens file: over {MAX_LENS_BYTES:,} bytes or not ASCII text")
+    for n, line in enumerate(text.splitlines(), 1):
+        if len(line) > MAX_LENS_LINE or not _LENS_LINE.fullmatch(line):
+            raise InputError(path, f"line {n} is not a line of a lens file ({line[:60]!r})")
+
+
 def load_lens(path) -> Lens:
     """Read a lens calibration (docs/formats.md 4); accepts what OpenCV writes and reads."""
     path = Path(path)
     text = read_text(path)
+    _check_lens_text(text, path)
     text = re.sub(r"^%YAML[ :]1\.\d", "%YAML:1.0", text.lstrip(), count=1)
     try:
         fs = cv2.FileStorage(text, cv2.FILE_STORAGE_READ | cv2.FILE_STORAGE_MEMORY)

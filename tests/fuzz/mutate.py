@@ -1,0 +1,172 @@
+"""Mutation fuzzing of every reader vidcomp has for user files.
+
+Each kind takes a real file the project ships and mutates it, as OpenEXR's own
+fuzz test does for images: JSON documents by replacing, deleting and
+retyping values at random paths; text and binary files by overwriting bytes
+in a sliding window (up to 10 % of the file).  Every mutant must either be
+read or be refused with an InputError: anything else is a failure.
+
+    python tests/fuzz/mutate.py [--budget 10000] [--seed 0] [--kinds dataset,lights,lens,image]
+
+prints, per kind: tried / refused / read / failures (and the failures' places).
+The suite runs a small budget (tests/fuzz/test_mutate.py).
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import json
+import random
+import shutil
+import sys
+import tempfile
+import traceback
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT))
+
+from vidcomp.dataset import load_dataset  # noqa: E402
+from vidcomp.errors import InputError  # noqa: E402
+from vidcomp.io.images import read_image  # noqa: E402
+from vidcomp.lights import load_lights, load_lights_jsonl  # noqa: E402
+from vidcomp.probe import load_lens  # noqa: E402
+
+SAMPLE = ROOT / "samples" / "statue"
+# values a mutated JSON field takes: wrong types, non-finite and out-of-range numbers, paths out of the dataset
+VALUES = [None, True, False, 0, -1, 1e308, 10 ** 400, float("nan"), float("inf"), "", "x" * 10, [], {}, [1, 2],
+          [1, 2, 3], [0, 0, 0], ["a"] * 3, {"a": 1}, -0.0, 1e-320, "../x", "/etc/passwd", "lights/0000.exr",
+          [[1, 2, 3]], 3.5, "point", "area", "environment", "lambertian", [1e308, 1e308, 1e308]]
+
+
+def _paths(o, p=()):
+    yield p
+    if isinstance(o, dict):
+        for k, v in o.items():
+            yield from _paths(v, p + (k,))
+    elif isinstance(o, list):
+        for i, v in enumerate(o[:4]):
+            yield from _paths(v, p + (i,))
+
+
+def mutate_json(doc, rng):
+    """A copy of ``doc`` with 1-3 values replaced (by a fresh copy of one of VALUES) or deleted."""
+    doc = json.loads(json.dumps(doc))
+    paths = [p for p in _paths(doc) if p]
+    for _ in range(rng.randint(1, 3)):
+        p = rng.choice(paths)
+        o = doc
+        try:
+            for k in p[:-1]:
+                o = o[k]
+            if rng.random() < 0.15:
+                del o[p[-1]]
+            else:
+                o[p[-1]] = json.loads(json.dumps(rng.choice(VALUES)))
+        except (KeyError, IndexError, TypeError):
+            pass
+    return doc
+
+
+def mutate_bytes(data: bytes, rng) -> bytes:
+    """``data`` with a window of up to 10 % of its bytes overwritten: random bytes, or characters of numbers."""
+    b = bytearray(data)
+    n = rng.randint(1, max(1, len(b) // 10))
+    start = rng.randint(0, len(b) - n)
+    alphabet = b"0123456789.-+eE:[], \n!abcinfnNaN"
+    fill = bytes(rng.randrange(256) for _ in range(n)) if rng.random() < 0.5 else \
+        bytes(rng.choice(alphabet) for _ in range(n))
+    b[start:start + n] = fill
+    return bytes(b)
+
+
+class Kind:
+    """One reader: ``make(rng, workdir) -> path`` writes a mutant, ``read(path)`` reads it."""
+
+    def __init__(self, name, make, read):
+        self.name, self.make, self.read = name, make, read
+
+
+def kinds(work: Path):
+    ds_dir = work / "dataset"
+    shutil.copytree(SAMPLE / "dataset", ds_dir, ignore=shutil.ignore_patterns("vidcomp.pack"))
+    ds_doc = json.loads((ds_dir / "dataset.json").read_text())
+    light_docs = [json.loads(p.read_text()) for p in sorted((SAMPLE / "truth").glob("*.json"))]
+    lens = (ROOT / "calib" / "statue_probe.yaml").read_bytes()
+    images = [(SAMPLE / "dataset" / "lights" / "0000.exr").read_bytes(),
+              (SAMPLE / "video" / "frames" / "0000.png").read_bytes(),
+              (SAMPLE / "dataset" / "mask.png").read_bytes() if (SAMPLE / "dataset" / "mask.png").exists() else None]
+    images = [i for i in images if i]
+
+    def make_dataset(rng):
+        (ds_dir / "dataset.json").write_text(json.dumps(mutate_json(ds_doc, rng)))
+        return ds_dir
+
+    def make_lights(rng):
+        doc = mutate_json(rng.choice(light_docs), rng)
+        if rng.random() < 0.5:
+            p = work / "lights.json"
+            p.write_text(json.dumps(doc))
+        else:
+            p = work / "lights.jsonl"
+            p.write_text(json.dumps({"frame": 0, "lights": doc.get("lights", doc) if isinstance(doc, dict) else doc}))
+        return p
+
+    def read_lights(p):
+        return load_lights_jsonl(p) if p.suffix == ".jsonl" else load_lights(p)
+
+    def make_lens(rng):
+        p = work / "lens.yaml"
+        p.write_bytes(mutate_bytes(lens, rng))
+        return p
+
+    def make_image(rng):
+        k = rng.randrange(len(images))
+        p = work / ("image.exr" if images[k][:4] == b"\x76\x2f\x31\x01" else "image.png")
+        p.write_bytes(mutate_bytes(images[k], rng))
+        return p
+
+    return {"dataset": Kind("dataset.json", make_dataset, lambda p: load_dataset(p, images=False)),
+            "lights": Kind("lights.json / lights.jsonl", make_lights, read_lights),
+            "lens": Kind("lens YAML", make_lens, load_lens),
+            "image": Kind("images (EXR, PNG)", make_image, read_image)}
+
+
+def run(kind: Kind, budget: int, seed: int):
+    """Counter of outcomes ('read', 'refused', 'failures') and a Counter of the failures' places."""
+    rng = random.Random(seed)
+    counts, places = collections.Counter(), collections.Counter()
+    for _ in range(budget):
+        path = kind.make(rng)
+        try:
+            kind.read(path)
+            counts["read"] += 1
+        except InputError:
+            counts["refused"] += 1
+        except Exception as exc:  # noqa: BLE001 - a failure is what this counts
+            counts["failures"] += 1
+            tb = traceback.extract_tb(exc.__traceback__)[-1]
+            places[f"{type(exc).__name__} at {Path(tb.filename).name}:{tb.lineno}"] += 1
+    return counts, places
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--budget", type=int, default=10_000)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--kinds", default="dataset,lights,lens,image")
+    args = ap.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        ks = kinds(Path(tmp))
+        print("| input kind | tried | refused | read | failures |\n|---|---|---|---|---|")
+        for name in args.kinds.split(","):
+            counts, places = run(ks[name], args.budget, args.seed)
+            print(f"| {ks[name].name} | {args.budget} | {counts['refused']} | {counts['read']} | {counts['failures']} |",
+                  flush=True)
+            for where, n in places.most_common(10):
+                print(f"|   {n} x {where} | | | | |")
+
+
+if __name__ == "__main__":
+    main()
