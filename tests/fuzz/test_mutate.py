@@ -1,16 +1,12 @@
 """A small budget of the mutation fuzz (tests/fuzz/mutate.py): every mutant is read or refused with an
-InputError.  The large runs are in docs/robustness.md.
-
-Images are fuzzed by the script only: mutated PNG and EXR files can corrupt the heap inside OpenImageIO
-(glibc aborts the process: "malloc(): invalid size"), which no Python code can catch, and such a crash
-in the suite would take every other test with it."""
+InputError.  The large runs are in docs/robustness.md."""
 
 import logging
 
 import mutate
 import pytest
 
-BUDGET = {"dataset": 150, "lights": 300, "lens": 150}
+BUDGET = {"dataset": 150, "lights": 300, "lens": 150, "image": 60}
 
 
 @pytest.mark.parametrize("kind", sorted(BUDGET))
