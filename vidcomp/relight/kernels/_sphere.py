@@ -108,6 +108,24 @@ def project_edge(q0, q1, q2, a0, a1, a2, b0, b1, b2):
     return (1.0 if at_a else (0.0 if end else s)), (0.0 if at_a else (1.0 if end else t))
 
 
+@jit(cache=False, inline="always")
+def _solve(minv, t, x0, x1, x2):
+    """``minv[t] @ x``: facet ``t``'s barycentric coordinates of ``x`` (unnormalised)."""
+    return (minv[t, 0, 0] * x0 + minv[t, 0, 1] * x1 + minv[t, 0, 2] * x2,
+            minv[t, 1, 0] * x0 + minv[t, 1, 1] * x1 + minv[t, 1, 2] * x2,
+            minv[t, 2, 0] * x0 + minv[t, 2, 1] * x1 + minv[t, 2, 2] * x2)
+
+
+@jit(cache=False, inline="always")
+def _normalised(w0, w1, w2):
+    """Weights of a point held by a facet (each >= -tolerance): clamped at 0, summing to 1."""
+    w0 = max(w0, 0.0)
+    w1 = max(w1, 0.0)
+    w2 = max(w2, 0.0)
+    s = w0 + w1 + w2
+    return w0 / s, w1 / s, w2 / s
+
+
 @jit
 def locate(q0, q1, q2, geo):
     """Locate direction q in the triangulation.
@@ -121,17 +139,11 @@ def locate(q0, q1, q2, geo):
     t = seed[cell]
     w0 = w1 = w2 = 0.0
     for _ in range(4 * tris.shape[0] + 8 if tris.shape[0] < 64 else 256):
-        w0 = minv[t, 0, 0] * q0 + minv[t, 0, 1] * q1 + minv[t, 0, 2] * q2
-        w1 = minv[t, 1, 0] * q0 + minv[t, 1, 1] * q1 + minv[t, 1, 2] * q2
-        w2 = minv[t, 2, 0] * q0 + minv[t, 2, 1] * q1 + minv[t, 2, 2] * q2
+        w0, w1, w2 = _solve(minv, t, q0, q1, q2)
         s = w0 + w1 + w2
         tol = -1e-12 * (abs(w0) + abs(w1) + abs(w2))
         if s > 0.0 and w0 >= tol and w1 >= tol and w2 >= tol:
-            w0 = max(w0, 0.0)
-            w1 = max(w1, 0.0)
-            w2 = max(w2, 0.0)
-            s = w0 + w1 + w2
-            return t, w0 / s, w1 / s, w2 / s, 0
+            return (t,) + _normalised(w0, w1, w2) + (0,)
         # leave through the edge opposite the most negative weight
         slot = weakest(w0, w1, w2)
         nxt = nbr[t, slot]
@@ -264,23 +276,15 @@ def locate_ray(m0, m1, m2, u0, u1, u2, q0, q1, q2, t0, geo):
         if nu <= 1e-9 or k <= 0.0:
             # the ray is (nearly) parallel to this facet or starts beyond its plane, as it may for a
             # facet far from the hit: walk on toward the sphere point instead
-            w0 = minv[t, 0, 0] * q0 + minv[t, 0, 1] * q1 + minv[t, 0, 2] * q2
-            w1 = minv[t, 1, 0] * q0 + minv[t, 1, 1] * q1 + minv[t, 1, 2] * q2
-            w2 = minv[t, 2, 0] * q0 + minv[t, 2, 1] * q1 + minv[t, 2, 2] * q2
+            w0, w1, w2 = _solve(minv, t, q0, q1, q2)
             if min(w0, w1, w2) >= -1e-12 * (abs(w0) + abs(w1) + abs(w2)):
                 break  # the sphere point is in this very facet: decide on it
         else:
             h0, h1, h2 = nu * m0 + k * u0, nu * m1 + k * u1, nu * m2 + k * u2
-            w0 = minv[t, 0, 0] * h0 + minv[t, 0, 1] * h1 + minv[t, 0, 2] * h2
-            w1 = minv[t, 1, 0] * h0 + minv[t, 1, 1] * h1 + minv[t, 1, 2] * h2
-            w2 = minv[t, 2, 0] * h0 + minv[t, 2, 1] * h1 + minv[t, 2, 2] * h2
+            w0, w1, w2 = _solve(minv, t, h0, h1, h2)
             tol = -1e-12 * (abs(w0) + abs(w1) + abs(w2))
             if w0 >= tol and w1 >= tol and w2 >= tol:
-                w0 = max(w0, 0.0)
-                w1 = max(w1, 0.0)
-                w2 = max(w2, 0.0)
-                tot = w0 + w1 + w2
-                return t, w0 / tot, w1 / tot, w2 / tot, 0
+                return (t,) + _normalised(w0, w1, w2) + (0,)
         slot = weakest(w0, w1, w2)
         nxt = nbr[t, slot]
         if nxt < 0:
