@@ -32,7 +32,7 @@ from .backend import make_relighter, resolve_device
 from .composite import composite_fused, decode_u8, feather
 from .dataset import decode_stack, load_dataset, match_background, pack_compressed, pack_dataset
 from .errors import InputError
-from .io.images import WRITE_FORMATS, atomic_path, read_image, write_image
+from .io.images import WRITE_FORMATS, atomic_path, check_output, read_image, write_image
 from .io.video import Prefetcher, check_sink, is_pattern, open_sink, open_source
 from .lights import DirectionalLight, PointLight, load_lights, load_lights_jsonl
 from .probe import ProbeStage, load_lens, save_lens
@@ -349,16 +349,13 @@ def relight_image(dataset, lights, output, *, method="auto", tolerance=AUTO_TOLE
                   compressed=False, flags=None):
     """``vidcomp relight``: relight a dataset under a lighting file and write the image (and its flags).
 
-    Returns (RelightInfo, load seconds, relight seconds).
+    Returns the RelightInfo.
     """
     out = Path(output)
     if out.suffix.lower() not in WRITE_FORMATS:
         raise InputError(out, f"unknown output format {out.suffix or '(none)'}; valid: {', '.join(WRITE_FORMATS)}")
-    for path in (out, Path(flags) if flags else None):
-        if path is not None and path.is_dir():
-            raise InputError(path, "is a directory")
-        if path is not None and not (path.parent if str(path.parent) else Path(".")).is_dir():
-            raise InputError(path, f"output directory {path.parent} does not exist")
+    for path in (out, flags) if flags else (out,):
+        check_output(path)
     if flags and Path(flags).suffix.lower() not in (".png", ".tif", ".tiff"):
         raise InputError(flags, "flags image must be .png or .tif")
     if not (tolerance >= 0):

@@ -19,7 +19,7 @@ import OpenImageIO as oiio
 from ..colour import eotf_inverse_sRGB, to_linear
 from ..errors import InputError
 
-__all__ = ["read_image", "image_size", "write_image", "atomic_path", "MAX_PIXELS", "WRITE_FORMATS"]
+__all__ = ["read_image", "image_size", "write_image", "atomic_path", "check_output", "MAX_PIXELS", "WRITE_FORMATS"]
 
 _FLOAT_FORMATS = {"half", "float", "double"}
 
@@ -103,6 +103,18 @@ def read_image(path, *, transfer: str | None = None, raw: bool = False) -> np.nd
     return to_linear(img, transfer)
 
 
+def check_output(path) -> Path:
+    """Refuse an output file that cannot be written where that can be told up front: its directory is
+    missing, or the path is a directory.  Returns the directory."""
+    path = Path(path)
+    directory = path.parent if str(path.parent) else Path(".")
+    if not directory.is_dir():
+        raise InputError(path, f"output directory {directory} does not exist")
+    if path.is_dir():
+        raise InputError(path, "is a directory")
+    return directory
+
+
 @contextlib.contextmanager
 def atomic_path(path):
     """Yield a temporary path beside ``path``; rename it over ``path`` on success.
@@ -111,9 +123,7 @@ def atomic_path(path):
     so ``path`` is either the complete new file or untouched.
     """
     path = Path(path)
-    directory = path.parent if str(path.parent) else Path(".")
-    if not directory.is_dir():
-        raise InputError(path, f"output directory {directory} does not exist")
+    directory = check_output(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix,
                                dir=directory)
     os.close(fd)

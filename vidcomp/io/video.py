@@ -26,7 +26,7 @@ import av
 import numpy as np
 
 from ..errors import InputError
-from .images import read_image, write_image
+from .images import check_output, read_image, write_image
 
 __all__ = ["open_source", "open_sink", "VideoSource", "is_pattern", "LIVE_PREFIXES"]
 
@@ -217,10 +217,7 @@ def check_sink(spec: str) -> None:
     if path.suffix.lower() not in _VIDEO_EXT:
         raise InputError(spec, f"unknown video format {path.suffix or '(none)'}; valid: "
                                f"{', '.join(sorted(_VIDEO_EXT))} or an image pattern like out/%04d.png")
-    if not (path.parent if str(path.parent) else Path(".")).is_dir():
-        raise InputError(spec, f"output directory {path.parent} does not exist")
-    if path.is_dir():
-        raise InputError(spec, "is a directory")
+    check_output(path)
 
 
 def open_sink(spec: str, width, height, fps, *, crf=18, start=0):
