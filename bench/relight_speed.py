@@ -94,7 +94,7 @@ def main():
         rows.append(("3 at 0.4 m", "depth", off3))  # off the light sphere: rays change triangle along rows
         for nl, method, ls in rows:
             la = light_set(ds.triangulation, expand_lights(ds.triangulation, ls), 3)
-            n_img = len(METHODS[method].coefficients(ds.triangulation, la)[0]) if method != "depth" else 3 * len(ls)
+            n_img = len(METHODS[method].coefficients(ds, la)[0]) if method != "depth" else 3 * len(ls)
             src = np.ascontiguousarray(ds.images[:max(1, min(n_img, len(ds.images)))])
             dst = np.empty_like(src)
             out_src = np.empty((h, w, 3), np.float32)

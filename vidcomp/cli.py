@@ -175,6 +175,22 @@ def _build_parser():
                    help="also write a K-component PCA of the images (vidcomp.pack/pca.npz); relight and "
                         "composite use it with --compressed (fixed-distance methods)")
     k.set_defaults(func=_cmd_pack)
+
+    im = sub.add_parser("import", help="a distant-light dataset from a photometric-stereo folder or an RTI .lp file",
+                        description="Read a DiLiGenT-style folder (filenames.txt, light_directions.txt, "
+                                    "light_intensities.txt, mask.png) or an RTI light-position file (.lp: the "
+                                    "count, then 'image x y z' per light), directions in x right, y up, z towards "
+                                    "the camera, and write a distant-light dataset (docs/formats.md 2): the images "
+                                    "copied, directions in the scene frame, intensities, saturation.")
+    im.add_argument("src", metavar="SRC", help="the folder or the .lp file")
+    im.add_argument("-o", "--output", required=True, metavar="DATASET", help="dataset directory to create")
+    im.add_argument("--mask", metavar="MASK", help="object mask image (nonzero = object), instead of the source's")
+    im.add_argument("--intensities", metavar="FILE",
+                    help="per-light intensities, one 'r g b' or one number per line, instead of the source's")
+    im.add_argument("--saturation", default="auto", metavar="VALUE",
+                    help="stored value at which samples clip: auto (default: the largest code of 8/16-bit "
+                         "images, none for float), none, or a number")
+    im.set_defaults(func=_cmd_import)
     return p
 
 
@@ -264,6 +280,12 @@ def _cmd_pack(args):
             raise InputError("--compress", f"must be pca:K (K components), got {args.compress!r}")
         k = int(m.group(1))
     pipeline.pack(args.dataset, bits=args.bits, compress=k)
+    return 0
+
+
+def _cmd_import(args):
+    pipeline.import_dataset(args.src, args.output, mask=args.mask, intensities=args.intensities,
+                            saturation=args.saturation)
     return 0
 
 

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import json
 import logging
+import shutil
 import sys
 import time
 from dataclasses import dataclass, field
@@ -31,6 +32,7 @@ from tqdm import tqdm
 from .backend import make_relighter, resolve_device
 from .composite import composite_fused, decode_u8, feather
 from .dataset import decode_stack, load_dataset, match_background, pack_compressed, pack_dataset
+from .dataset.importer import import_capture
 from .errors import InputError
 from .io.images import WRITE_FORMATS, atomic_path, check_output, read_image, write_image
 from .io.video import Prefetcher, check_sink, is_pattern, open_sink, open_source
@@ -40,7 +42,7 @@ from .probe.calibrate import calibrate, match_rotation
 from .relight import AUTO_TOLERANCE, METHODS
 from .shadow import active_region, estimate_noise, shadow_ratio
 
-__all__ = ["Compositor", "CompositeJob", "composite", "composite_video", "RunStats", "relight_image",
+__all__ = ["import_dataset", "Compositor", "CompositeJob", "composite", "composite_video", "RunStats", "relight_image",
            "detect_lights", "lights_source", "calibrate_lens", "calibrate_orientation", "pack"]
 
 log = logging.getLogger("vidcomp")
@@ -463,3 +465,21 @@ def pack(dataset, *, bits=16, compress=None):
         full = (path / "images.npy").stat().st_size
         log.info("%s: %d components, %.1f%% of the packed images", p, compress, 100 * p.stat().st_size / full)
     return path
+
+
+def import_dataset(src, output, *, mask=None, intensities=None, saturation="auto"):
+    """``vidcomp import``: a distant-light dataset from a DiLiGenT-style folder or an RTI ``.lp`` file.
+
+    The dataset is read back as :func:`load_dataset` reads it (a dataset it refuses is removed) and the
+    ``rbf`` method's cross-validated parameters reported.  Returns the dataset directory.
+    """
+    out = import_capture(src, output, mask=mask, intensities=intensities, saturation=saturation)
+    try:
+        ds = load_dataset(out)
+    except BaseException:
+        shutil.rmtree(out, ignore_errors=True)
+        raise
+    clipped = int(ds.clipped.sum()) if ds.clipped is not None else 0
+    log.info("%s: %d distant lights, %dx%d, %s, %d clipped samples%s", out, len(ds.positions), ds.width,
+             ds.height, ds.color, clipped, ", with mask" if ds.mask is not None else "")
+    return out

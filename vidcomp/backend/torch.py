@@ -71,6 +71,14 @@ class TorchRelighter(Relighter):
     def to_numpy(self, image) -> np.ndarray:
         return image.cpu().numpy()
 
+    def add_pixels(self, image, flat, values):
+        view = image.reshape(-1, image.shape[-1])
+        view[torch.as_tensor(flat, device=self.device)] += torch.as_tensor(values, device=self.device)
+        return image
+
+    def clamp(self, image):
+        return image.clamp_(min=0.0)
+
     def _values(self, images, stored):
         """Stored values (any shape, first axis matching ``images``, the image index of each) as float32."""
         if self.lut is None:

@@ -18,15 +18,17 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from ..check import MAX_METRES, MAX_PIXELS_ALONG, finite_number
+from ..lights import MAX_INTENSITY
 from ..colour import to_linear, validate_transfer
 from ..errors import InputError
 from ..io.images import image_size, read_image
 from ..io.jsonfile import read_json
 from ..relight.triangulation import triangulate_lights
+from .clipping import clipped_samples
 from .stack import decode_stack
 from .store import open_compressed, open_pack
 
-__all__ = ["Dataset", "load_dataset", "fit_sphere", "match_background", "DATASET_FORMAT", "DUPLICATE_TOLERANCE_M",
+__all__ = ["Dataset", "load_dataset", "fit_sphere", "match_background", "DATASET_FORMAT", "DUPLICATE_TOLERANCE_M", "DUPLICATE_TOLERANCE_RAD",
            "BACKGROUND_TOLERANCE_M"]
 
 log = logging.getLogger("vidcomp")
@@ -35,6 +37,9 @@ DATASET_FORMAT = "vidcomp.dataset/1"
 # Two lights closer than this are the same position (a rig repeats a sample or a
 # file lists one twice); 0.1 mm is far below any rig's positioning accuracy.
 DUPLICATE_TOLERANCE_M = 1e-4
+# Two distant lights closer than this (radians, 0.006 degrees) are the same direction: a dome's
+# calibration is good to a tenth of a degree at best.
+DUPLICATE_TOLERANCE_RAD = 1e-4
 # Spec 2: background lights are matched to the object's by position within 1 mm.
 BACKGROUND_TOLERANCE_M = 1e-3
 # A light this far off the light surface (relative to its radius) is reported:
@@ -59,6 +64,11 @@ class Dataset:
     depth : (H, W) float32 or None   z-depth in metres, NaN where there is no geometry
     mask : (H, W) bool or None       the object's pixels
     background : Path or None        the background dataset's directory
+    distant : bool                   a distant-light dataset (docs/formats.md 2): its lights are directions,
+                                     held as points of a unit sphere about ``center``; no depth method
+    intensity : (N, C) or None       each light's recorded relative intensity; ``images`` are divided by it
+    clipped : (N, H, W) bool or None samples at or above their light's ``saturation`` in any channel
+                                     (None when no light gives one): methods that can leave samples out do
     """
     root: Path
     width: int
@@ -76,6 +86,10 @@ class Dataset:
     compressed: object = None  # PCAImages: the fixed-distance methods relight from it (compress.py)
     color: str = "linear"      # the transfer function of the files' values (docs/formats.md 2); images are linear
     light_surface: object = field(default=None, repr=False)  # a LightTriangulation to use instead of the own
+    distant: bool = False      # a distant-light dataset: directions only, ``positions`` = ``center + direction``
+    intensity: np.ndarray | None = None  # (N, C) each light's recorded intensity (the images are divided by it)
+    clipped: np.ndarray | None = None    # (N, H, W) bool: a sample at or above its light's saturation (any channel)
+    saturation: np.ndarray | None = None  # (N,) each light's ``saturation`` as written, NaN where none
 
     @property
     def channels(self) -> int:
@@ -100,7 +114,7 @@ class Dataset:
     @cached_property
     def points(self):
         """(H, W, 3) float32 surface points from the depth map (NaN without depth), or None."""
-        if self.depth is None:
+        if self.depth is None or self.K is None:
             return None
         return backproject(self.depth, self.K)
 
@@ -205,7 +219,9 @@ def load_dataset(path, *, images: bool = True, use_pack: bool = True, compressed
     w = str(jpath)
     if not isinstance(doc, dict):
         raise InputError(w, "must be a JSON object")
-    for key in ("format", "width", "height", "intrinsics", "lights"):
+    surface = doc.get("light_surface")
+    distant = isinstance(surface, dict) and surface.get("kind") == "distant"
+    for key in ("format", "width", "height", "lights") + (() if distant else ("intrinsics",)):
         if key not in doc:
             raise InputError(w, f"missing required key '{key}'")
     if doc["format"] != DATASET_FORMAT:
@@ -214,12 +230,7 @@ def load_dataset(path, *, images: bool = True, use_pack: bool = True, compressed
     for key, v in (("width", width), ("height", height)):
         if isinstance(v, bool) or not isinstance(v, int) or v <= 0:
             raise InputError(w, f"'{key}' must be a positive integer, got {v!r}")
-    intr = doc["intrinsics"]
-    if not isinstance(intr, dict):
-        raise InputError(w, "'intrinsics' must be an object with fx, fy, cx, cy")
-    fx, fy = (_number(intr, k, f"{w}: intrinsics", positive=True, limit=MAX_PIXELS_ALONG) for k in ("fx", "fy"))
-    cx, cy = (_number(intr, k, f"{w}: intrinsics", limit=MAX_PIXELS_ALONG) for k in ("cx", "cy"))
-    K = np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
+    K = _intrinsics(doc["intrinsics"], w) if doc.get("intrinsics") is not None else None
     color = validate_transfer(doc.get("color", "linear"), f"{w}: color")
 
     lights = doc["lights"]
@@ -229,46 +240,30 @@ def load_dataset(path, *, images: bool = True, use_pack: bool = True, compressed
         raise InputError(w, f"at least 3 lights are needed to triangulate, got {len(lights)}")
     positions = np.empty((len(lights), 3))
     image_paths = []
+    key = "direction" if distant else "position"
     for k, e in enumerate(lights):
         where = f"{w}: lights[{k}]"
-        if not isinstance(e, dict) or "image" not in e or "position" not in e:
-            raise InputError(where, "needs 'image' and 'position'")
-        pos = e["position"]
-        if (not isinstance(pos, list) or len(pos) != 3
-                or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in pos)):
-            raise InputError(where, f"'position' must be 3 numbers, got {pos!r}")
-        if not all(finite_number(x, MAX_METRES) for x in pos):
-            raise InputError(where, f"'position' is not finite or farther than {MAX_METRES:g} m: {pos!r}")
-        positions[k] = pos
+        if not isinstance(e, dict) or "image" not in e or key not in e:
+            raise InputError(where, f"needs 'image' and '{key}'")
+        positions[k] = _vec3(e[key], where, key, MAX_METRES)
         image_paths.append(_inside(root, e["image"], where, "image"))
-    _check_duplicates(positions, w)
+    intensity, saturation = _light_extras(lights, w)
 
-    surface = doc.get("light_surface")
-    if surface is None:
-        try:
-            center, radius = fit_sphere(positions)
-        except ValueError as exc:
-            raise InputError(w, f"no 'light_surface' and {exc}; give light_surface") from None
-        fitted = True
+    if distant:
+        norms = np.linalg.norm(positions, axis=1)
+        bad = np.nonzero(~(norms > 1e-6))[0]
+        if len(bad):
+            raise InputError(f"{w}: lights[{bad[0]}]", "'direction' is zero")
+        center, radius, fitted = np.zeros(3), 1.0, False
+        positions = positions / norms[:, None]  # unit directions about the nominal centre
+        _check_duplicates(positions, w, DUPLICATE_TOLERANCE_RAD, "direction")
     else:
-        ws = f"{w}: light_surface"
-        if not isinstance(surface, dict) or surface.get("kind") != "sphere":
-            raise InputError(ws, f"'kind' must be 'sphere', got {surface.get('kind') if isinstance(surface, dict) else surface!r}")
-        c = surface.get("center")
-        if not isinstance(c, list) or len(c) != 3 or not all(finite_number(x, MAX_METRES) for x in c):
-            raise InputError(ws, f"'center' must be 3 finite numbers within {MAX_METRES:g} m, got {c!r}")
-        center = np.array(c, dtype=np.float64)
-        radius = _number(surface, "radius", ws, positive=True, limit=MAX_METRES)
-        fitted = False
-    off = np.abs(np.linalg.norm(positions - center, axis=1) - radius) / radius
-    if np.any(np.linalg.norm(positions - center, axis=1) < 1e-9):
-        raise InputError(w, "a light position coincides with the light-surface centre")
-    if off.max() > OFF_SURFACE_WARN:
-        log.warning("%s: %d lights lie more than %.0f%% off the light surface (worst %.1f%%)",
-                    jpath, int(np.sum(off > OFF_SURFACE_WARN)), 100 * OFF_SURFACE_WARN, 100 * off.max())
-
+        _check_duplicates(positions, w, DUPLICATE_TOLERANCE_M, "position")
+        center, radius, fitted = _sphere(surface, positions, w, jpath)
     depth = mask = None
-    if doc.get("depth") is not None:
+    if doc.get("depth") is not None and distant:
+        log.warning("%s: a distant-light dataset has no light distances: its 'depth' is not used", jpath)
+    elif doc.get("depth") is not None:
         dpath = _inside(root, doc["depth"], w, "depth")
         depth = _read_single(dpath, height, width, "depth")
         depth = np.where(np.isfinite(depth) & (depth > 0), depth, np.nan).astype(np.float32)
@@ -285,12 +280,14 @@ def load_dataset(path, *, images: bool = True, use_pack: bool = True, compressed
             raise InputError(w, f"'background' ({b}) is not a dataset directory (no dataset.json)")
 
     stack = np.zeros((0, height, width, 1), np.float32)
+    clipped = None
     if images:
-        stack = _load_images(root, image_paths, height, width, color, use_pack)
+        stack, clipped = _load_images(root, image_paths, height, width, color, use_pack, intensity, saturation)
     ds = Dataset(root, width, height, K, center, float(radius), fitted, positions, stack, depth, mask,
-                 background, image_paths, color=color)
+                 background, image_paths, color=color, distant=distant, clipped=clipped, saturation=saturation,
+                 intensity=intensity)
     if compressed:
-        ds.compressed = open_compressed(root, image_paths)
+        ds.compressed = open_compressed(root, image_paths, intensity=intensity, saturation=saturation)
         if ds.compressed is None:
             raise InputError(root, "no up-to-date compressed store: run 'vidcomp pack --compress pca:K' first")
     if images:
@@ -301,12 +298,84 @@ def load_dataset(path, *, images: bool = True, use_pack: bool = True, compressed
     return ds
 
 
-def _check_duplicates(positions, where):
-    pairs = cKDTree(positions).query_pairs(DUPLICATE_TOLERANCE_M)
+def _intrinsics(intr, w):
+    if not isinstance(intr, dict):
+        raise InputError(w, "'intrinsics' must be an object with fx, fy, cx, cy")
+    fx, fy = (_number(intr, k, f"{w}: intrinsics", positive=True, limit=MAX_PIXELS_ALONG) for k in ("fx", "fy"))
+    cx, cy = (_number(intr, k, f"{w}: intrinsics", limit=MAX_PIXELS_ALONG) for k in ("cx", "cy"))
+    return np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
+
+
+def _vec3(v, where, key, limit):
+    if (not isinstance(v, list) or len(v) != 3
+            or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v)):
+        raise InputError(where, f"'{key}' must be 3 numbers, got {v!r}")
+    if not all(finite_number(x, limit) for x in v):
+        raise InputError(where, f"'{key}' is not finite or larger than {limit:g}: {v!r}")
+    return v
+
+
+def _light_extras(lights, w):
+    """The lights' optional ``intensity`` ((N, 1) or (N, 3), or None) and ``saturation`` ((N,), NaN where none)."""
+    given = [e.get("intensity") for e in lights]
+    intensity = None
+    if any(g is not None for g in given):
+        width = 3 if any(isinstance(g, list) for g in given) else 1
+        intensity = np.ones((len(lights), width))
+        for k, g in enumerate(given):
+            if g is None:
+                continue
+            vals = g if isinstance(g, list) else [g]
+            if (len(vals) not in (1, 3) or not all(finite_number(x, MAX_INTENSITY) and x > 0 for x in vals)):
+                raise InputError(f"{w}: lights[{k}]", f"'intensity' must be a positive number or RGB triple "
+                                                     f"of at most {MAX_INTENSITY:g}, got {g!r}")
+            intensity[k] = vals
+    saturation = np.full(len(lights), np.nan)
+    for k, e in enumerate(lights):
+        v = e.get("saturation")
+        if v is None:
+            continue
+        if not finite_number(v, MAX_INTENSITY) or v <= 0:
+            raise InputError(f"{w}: lights[{k}]", f"'saturation' must be a positive number, got {v!r}")
+        saturation[k] = v
+    return intensity, saturation
+
+
+def _sphere(surface, positions, w, jpath):
+    """The light sphere: ``light_surface``'s, or fitted to the positions; (center, radius, fitted)."""
+    if surface is None:
+        try:
+            center, radius = fit_sphere(positions)
+        except ValueError as exc:
+            raise InputError(w, f"no 'light_surface' and {exc}; give light_surface") from None
+        fitted = True
+    else:
+        ws = f"{w}: light_surface"
+        if not isinstance(surface, dict) or surface.get("kind") != "sphere":
+            kind = surface.get("kind") if isinstance(surface, dict) else surface
+            raise InputError(ws, f"'kind' must be 'sphere' or 'distant', got {kind!r}")
+        c = surface.get("center")
+        if not isinstance(c, list) or len(c) != 3 or not all(finite_number(x, MAX_METRES) for x in c):
+            raise InputError(ws, f"'center' must be 3 finite numbers within {MAX_METRES:g} m, got {c!r}")
+        center = np.array(c, dtype=np.float64)
+        radius = _number(surface, "radius", ws, positive=True, limit=MAX_METRES)
+        fitted = False
+    dist = np.linalg.norm(positions - center, axis=1)
+    if np.any(dist < 1e-9):
+        raise InputError(w, "a light position coincides with the light-surface centre")
+    off = np.abs(dist - radius) / radius
+    if off.max() > OFF_SURFACE_WARN:
+        log.warning("%s: %d lights lie more than %.0f%% off the light surface (worst %.1f%%)",
+                    jpath, int(np.sum(off > OFF_SURFACE_WARN)), 100 * OFF_SURFACE_WARN, 100 * off.max())
+    return center, float(radius), fitted
+
+
+def _check_duplicates(positions, where, tolerance, what):
+    pairs = cKDTree(positions).query_pairs(tolerance)
     if pairs:
         i, j = sorted(min(pairs))
-        raise InputError(where, f"lights[{i}] and lights[{j}] have the same position "
-                                f"(within {DUPLICATE_TOLERANCE_M * 1000:g} mm)")
+        within = f"{tolerance * 1000:g} mm" if what == "position" else f"{math.degrees(tolerance):g} degrees"
+        raise InputError(where, f"lights[{i}] and lights[{j}] have the same {what} (within {within})")
 
 
 def _read_single(path, height, width, what):
@@ -316,17 +385,20 @@ def _read_single(path, height, width, what):
     return read_image(path, raw=True)[:, :, 0]
 
 
-def _load_images(root, image_paths, height, width, color, use_pack):
+def _load_images(root, image_paths, height, width, color, use_pack, intensity, saturation):
+    """The unit-light stack ((N, H, W, C), images divided by their ``intensity``) and the clipped samples."""
+    has_sat = bool(np.any(np.isfinite(saturation)))
     if use_pack:
-        packed = open_pack(root, image_paths)
+        packed = open_pack(root, image_paths, intensity=intensity, saturation=saturation)
         if packed is not None:
-            if packed.shape[1:3] != (height, width):
+            images, clipped = packed
+            if images.shape[1:3] != (height, width):
                 raise InputError(root, "packed store size differs from dataset.json; run 'vidcomp pack' again")
-            return packed
+            return images, clipped
     first = None
-    stack = None
+    stack = clipped = None
     for k, p in enumerate(image_paths):
-        w, h, c = image_size(p)  # from the header: a wrong size is refused before decoding
+        w, h, c, fmt = image_size(p, format=True)  # from the header: a wrong size is refused before decoding
         if (h, w) != (height, width):
             raise InputError(p, f"image is {w}x{h}, dataset.json says {width}x{height}")
         if c not in (1, 3, 4):
@@ -336,12 +408,20 @@ def _load_images(root, image_paths, height, width, color, use_pack):
         if first is None:
             first = img.shape[2]
             stack = np.empty((len(image_paths), height, width, first), np.float32)
+            if has_sat:
+                clipped = np.zeros((len(image_paths), height, width), bool)
+            if intensity is not None and intensity.shape[1] == 3 and first == 1:
+                raise InputError(root / "dataset.json", "RGB light intensities for single-channel images")
         elif img.shape[2] != first:
             raise InputError(p, f"image has {img.shape[2]} channels, the first image has {first}")
         if not np.all(np.isfinite(img)):
             raise InputError(p, "image holds NaN or infinite values")
+        if has_sat and np.isfinite(saturation[k]):
+            clipped[k] = clipped_samples(img, saturation[k], fmt)
         stack[k] = to_linear(img, color)
-    return stack
+        if intensity is not None:
+            stack[k] /= intensity[k].astype(np.float32)
+    return stack, clipped
 
 
 def match_background(dataset: Dataset, background: Dataset) -> np.ndarray:

@@ -32,7 +32,8 @@ import numpy as np
 
 from ..colour import to_linear
 from ..errors import InputError
-from ..io.images import atomic_path, read_image
+from ..io.images import atomic_path, image_size, read_image
+from .clipping import clipped_samples
 from .compress import PCAImages, pca_fit
 from .stack import F16_MAX, Stack8, encode8
 
@@ -51,16 +52,33 @@ def _manifest_entries(root: Path, image_paths):
     return out
 
 
-def open_pack(root: Path, image_paths):
-    """Memory-map the store of ``root`` if present and up to date, else None."""
+def _extras(intensity, saturation):
+    """The lights' intensities and saturations as the manifest records them (a change makes the store stale)."""
+    return {"intensity": None if intensity is None else np.asarray(intensity).tolist(),
+            "saturation": [None if not np.isfinite(s) else float(s) for s in np.asarray(saturation, float)]}
+
+
+def _saturations(ds):
+    return ds.saturation if ds.saturation is not None else np.full(len(ds.image_paths), np.nan)
+
+
+def _fresh(manifest, root, image_paths, intensity, saturation) -> bool:
+    """The manifest describes these images, intensities and saturations."""
+    nan = [np.nan] * len(image_paths)
+    return (manifest.get("format") == _MANIFEST_FORMAT
+            and manifest.get("images") == _manifest_entries(Path(root), image_paths)
+            and manifest.get("lights", _extras(None, nan)) == _extras(intensity, saturation if len(saturation) else nan))
+
+
+def open_pack(root: Path, image_paths, *, intensity=None, saturation=()):
+    """Memory-map the store of ``root`` if present and up to date: (images, clipped or None), else None."""
     d = Path(root) / PACK_DIR
     mpath = d / "manifest.json"
     if not mpath.is_file():
         return None
     try:
         manifest = json.loads(mpath.read_text())
-        fresh = (manifest.get("format") == _MANIFEST_FORMAT
-                 and manifest.get("images") == _manifest_entries(Path(root), image_paths))
+        fresh = _fresh(manifest, root, image_paths, intensity, saturation)
     except (OSError, ValueError):
         fresh = False
     if not fresh:
@@ -68,14 +86,15 @@ def open_pack(root: Path, image_paths):
         return None
     try:
         images = np.load(d / "images.npy", mmap_mode="r")
+        clipped = np.load(d / "clipped.npy", mmap_mode="r") if (d / "clipped.npy").is_file() else None
         if manifest.get("dtype") != "srgb8":
-            return images
+            return images, clipped
         scale = np.load(d / "scale.npy")
     except (OSError, ValueError) as exc:
         raise InputError(d / "images.npy", f"cannot map packed store ({exc})") from None
     if images.dtype != np.uint8 or scale.shape != (len(images),) or not np.all(np.isfinite(scale) & (scale > 0)):
         raise InputError(d / "scale.npy", "8-bit store's codes or scales are damaged; run 'vidcomp pack' again")
-    return Stack8(images, scale)
+    return Stack8(images, scale), clipped
 
 
 def pack_dataset(ds, *, bits=16, progress=None) -> Path:
@@ -96,7 +115,10 @@ def pack_dataset(ds, *, bits=16, progress=None) -> Path:
             store = None
             overflow = False
             scale = np.ones(len(ds.image_paths), np.float32)
+            sat = _saturations(ds)
+            clipped = None
             for k, p in enumerate(ds.image_paths):
+                fmt = image_size(p, format=True)[3]
                 img = read_image(p, raw=True)
                 if img.shape[:2] != (ds.height, ds.width):
                     raise InputError(p, f"image is {img.shape[1]}x{img.shape[0]}, dataset.json says "
@@ -104,7 +126,14 @@ def pack_dataset(ds, *, bits=16, progress=None) -> Path:
                 img = img[:, :, :3] if img.shape[2] == 4 else img
                 if not np.all(np.isfinite(img)):
                     raise InputError(p, "image holds NaN or infinite values")
+                if np.isfinite(sat[k]):
+                    if clipped is None:
+                        clipped = np.lib.format.open_memmap(tmp / "clipped.npy", mode="w+", dtype=bool,
+                                                            shape=(len(ds.image_paths), ds.height, ds.width))
+                    clipped[k] = clipped_samples(img, sat[k], fmt)
                 img = to_linear(img, color)
+                if ds.intensity is not None:
+                    img = img / ds.intensity[k].astype(np.float32)
                 if store is None:
                     store = np.lib.format.open_memmap(tmp / "images.npy", mode="w+", dtype=dtype,
                                                       shape=(len(ds.image_paths), ds.height, ds.width, img.shape[2]))
@@ -124,6 +153,9 @@ def pack_dataset(ds, *, bits=16, progress=None) -> Path:
             if store is not None:
                 store.flush()
                 del store
+            if clipped is not None:
+                clipped.flush()
+                del clipped
             if not overflow:
                 break
             log.info("values above float16's range: packing as float32")
@@ -131,7 +163,8 @@ def pack_dataset(ds, *, bits=16, progress=None) -> Path:
         if dtype is np.uint8:
             np.save(tmp / "scale.npy", scale)
         manifest = {"format": _MANIFEST_FORMAT, "dtype": names[dtype],
-                    "images": _manifest_entries(ds.root, ds.image_paths)}
+                    "images": _manifest_entries(ds.root, ds.image_paths),
+                    "lights": _extras(ds.intensity, sat)}
         (tmp / "manifest.json").write_text(json.dumps(manifest))
         if final.exists():
             shutil.rmtree(final)
@@ -153,11 +186,12 @@ def pack_compressed(ds, k: int) -> Path:
         with open(tmp, "wb") as f:
             np.savez(f, mean=pca.mean, basis=pca.basis, coeff=pca.coeff,
                      manifest=json.dumps({"format": _MANIFEST_FORMAT,
-                                          "images": _manifest_entries(ds.root, ds.image_paths)}))
+                                          "images": _manifest_entries(ds.root, ds.image_paths),
+                                          "lights": _extras(ds.intensity, _saturations(ds))}))
     return d / "pca.npz"
 
 
-def open_compressed(root: Path, image_paths):
+def open_compressed(root: Path, image_paths, *, intensity=None, saturation=()):
     """The PCA written by ``vidcomp pack --compress`` if present and up to date, else None."""
     p = Path(root) / PACK_DIR / "pca.npz"
     if not p.is_file():
@@ -167,7 +201,7 @@ def open_compressed(root: Path, image_paths):
         manifest = json.loads(str(z["manifest"]))
     except (OSError, ValueError, KeyError) as exc:
         raise InputError(p, f"cannot read compressed store ({exc})") from None
-    if manifest.get("images") != _manifest_entries(Path(root), image_paths):
+    if not _fresh(manifest, root, image_paths, intensity, saturation):
         log.warning("%s: compressed store is out of date, using the full images (run 'vidcomp pack' again)", p)
         return None
     return PCAImages(z["mean"], z["basis"], z["coeff"])

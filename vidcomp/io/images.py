@@ -59,10 +59,15 @@ def _open(path):
     return inp, spec
 
 
-def image_size(path) -> tuple[int, int, int]:
-    """(width, height, channels) of an image file, from its header (no pixel is decoded)."""
+def image_size(path, *, format: bool = False) -> tuple:
+    """(width, height, channels) of an image file, from its header (no pixel is decoded).
+
+    ``format``: also the stored pixel type, OpenImageIO's name (``uint8``, ``uint16``, ``half``, ``float`` ...).
+    """
     inp, spec = _open(path)
     inp.close()
+    if format:
+        return spec.width, spec.height, spec.nchannels, str(spec.format)
     return spec.width, spec.height, spec.nchannels
 
 

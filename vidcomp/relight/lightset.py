@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..errors import InputError
 from ..lights import AreaLight, DirectionalLight, EnvironmentLight, PointLight
 from .kernels import LightSet
 
@@ -22,15 +23,25 @@ __all__ = ["light_set", "expand_lights", "output_channels", "emission_factor", "
 MIN_DISTANCE_FRACTION = 0.01
 
 
-def expand_lights(tri, lights):
+def expand_lights(tri, lights, *, distant: bool = False):
     """Point and directional lights only: area lights become their samples, environment lights are left out.
 
     ``tri`` is the dataset's :class:`LightTriangulation` (its spacing sets the area lights' sampling).
+    ``distant``: the dataset's lights are directions (docs/formats.md 2), which hold no distance: an area
+    light becomes a bundle of directional lights, its samples seen from the object (the origin), each
+    with its share of the intensity; a point light is refused (:class:`InputError`).
     """
     out = []
     for light in lights:
         if isinstance(light, AreaLight):
-            out.extend(light.samples(tri.center, tri.spacing))
+            samples = light.samples(tri.center, tri.spacing)
+            if distant:
+                samples = [DirectionalLight(s.position - tri.center, s.intensity) for s in samples]
+            out.extend(samples)
+        elif isinstance(light, PointLight) and distant:
+            raise InputError("lights", f"a point light (at {light.position.tolist()}) needs light distances; "
+                                       "this dataset's lights are distant (directions only): give a "
+                                       "directional light")
         elif isinstance(light, EnvironmentLight):
             continue  # pre-integrated separately (environment.py)
         elif isinstance(light, (PointLight, DirectionalLight)):

@@ -5,6 +5,10 @@
                (from the object's centre), scaled by the inverse square
 ``barycentric`` the three dataset images around the light's direction from
                the object's centre, interpolated; fixed-distance assumption
+``rbf``        the k lights nearest the light's direction, a linear
+               polynomial plus radial basis functions fitted to them with a
+               ridge chosen by cross-validation (:mod:`.rbf`); clipped
+               samples left out per pixel; fixed-distance assumption
 ``depth``      per pixel: the ray from the surface point P through the light
                meets the triangulated light surface at L_s; the three corner
                images are interpolated there and scaled by
@@ -28,6 +32,7 @@ import numpy as np
 
 from ..errors import InputError
 from .lightset import emission_factor
+from .rbf import rbf_clipped_correction, rbf_coefficients
 
 __all__ = ["Method", "METHODS", "validate_method", "nearest_coefficients", "barycentric_coefficients"]
 
@@ -39,15 +44,21 @@ class Method:
     name : str
     needs_depth : bool            the dataset must have a depth map
     coefficients : callable or None
-        ``(tri, lights) -> (idx (K,) int64, coef (K, C) float32)`` for the
+        ``(dataset, lights) -> (idx (K,) int64, coef (K, C) float32)`` for the
         superposition methods: the image is ``sum_j coef[j] * image[idx[j]]``;
         None for the per-pixel and the choosing methods
     summary : str                 one line for ``--help``
+    correction : callable or None
+        ``(dataset, lights) -> (flat pixel indices, values (n, C)) or None``: added to the
+        superposition where it cannot be one (``rbf``'s clipped samples)
+    clamp : bool                  negative weights are possible: the image is clamped at 0
     """
     name: str
     needs_depth: bool
     coefficients: Callable | None
     summary: str
+    correction: Callable | None = None
+    clamp: bool = False
 
 
 def _accumulate(pairs_per_light, inten):
@@ -60,17 +71,18 @@ def _accumulate(pairs_per_light, inten):
     return idx, np.array([coef[i] for i in idx], dtype=np.float32).reshape(len(idx), inten.shape[1])
 
 
-def nearest_coefficients(tri, lights):
+def nearest_coefficients(dataset, lights):
     """``nearest``: per light, the dataset image closest in direction, times its inverse square about the centre.
 
     Parameters
     ----------
-    tri : LightTriangulation;  lights : LightSet
+    dataset : Dataset (its triangulation);  lights : LightSet
 
     Returns
     -------
     idx : (K,) int64;  coef : (K, C) float32
     """
+    tri = dataset.triangulation
     pairs = []
     for k in range(len(lights.kinds)):
         qn = lights.q[k] / np.linalg.norm(lights.q[k])
@@ -83,7 +95,7 @@ def nearest_coefficients(tri, lights):
     return _accumulate(pairs, lights.inten)
 
 
-def barycentric_coefficients(tri, lights):
+def barycentric_coefficients(dataset, lights):
     """``barycentric``: per light, the three images around its direction with their fixed-distance weights."""
     pairs = [zip(lights.fb_idx[k].tolist(), lights.fb_w[k].tolist()) for k in range(len(lights.kinds))]
     return _accumulate(pairs, lights.inten)
@@ -94,6 +106,9 @@ METHODS = {
                       "closest dataset image (fixed distance)"),
     "barycentric": Method("barycentric", False, barycentric_coefficients,
                           "3 images around the light's direction (fixed distance)"),
+    "rbf": Method("rbf", False, rbf_coefficients,
+                  "k nearest lights, radial-basis fit chosen by cross-validation; clipped samples left out "
+                  "(fixed distance)", rbf_clipped_correction, clamp=True),
     "depth": Method("depth", True, None,
                     "per-pixel ray through the light with inverse-square correction (needs the dataset's depth map)"),
     "auto": Method("auto", False, None, "the cheapest method within the tolerance of depth"),

@@ -89,6 +89,16 @@ class Relighter:
         """A backend image as a numpy array."""
         return np.asarray(image)
 
+    def add_pixels(self, image, flat, values):
+        """``image`` with ``values`` (n, C) added at flat pixel indices ``flat``."""
+        view = image.reshape(-1, image.shape[-1])
+        view[flat] += values
+        return image
+
+    def clamp(self, image):
+        """``image`` with negative values set to 0 (interpolants whose weights can be negative)."""
+        return np.maximum(image, 0.0, out=image)
+
     # shared ------------------------------------------------------------------------------------------
     def relight(self, lights, *, method: str = "auto", tolerance: float = AUTO_TOLERANCE):
         """The dataset's object under novel lights.
@@ -126,7 +136,7 @@ class Relighter:
         validate_method(method)
         ds = self.dataset
         tri = ds.triangulation
-        pts = expand_lights(tri, lights)
+        pts = expand_lights(tri, lights, distant=ds.distant)
         envs = [l for l in lights if isinstance(l, EnvironmentLight)]
         cout = 3 if envs else output_channels(ds.channels, pts)
         env_img = None
@@ -146,10 +156,14 @@ class Relighter:
         ls = light_set(tri, pts, cout)
         info = RelightInfo(method, light_outside=ls.outside)
         if ls.outside.any():
-            msg = (f"{int(ls.outside.sum())} of {len(pts)} lights lie outside the sampled region: "
-                   f"projected onto its nearest edge")
+            how = ("extrapolated at most one light spacing past its edge" if method == "rbf"
+                   else "projected onto its nearest edge")
+            msg = f"{int(ls.outside.sum())} of {len(pts)} lights lie outside the sampled region: {how}"
             log.warning(msg)
             info.notes.append(msg)
+        if METHODS[method].needs_depth and ds.distant:
+            raise InputError(ds.root / "dataset.json", f"method '{method}' needs light positions and a depth "
+                                                       "map; this dataset's lights are distant (directions only)")
         if METHODS[method].needs_depth and ds.points is None:
             raise InputError(ds.root / "dataset.json", f"method '{method}' needs a depth map; the dataset has none")
         if method == "auto":
@@ -158,7 +172,12 @@ class Relighter:
         if METHODS[method].needs_depth:
             out, flags = self.depth(ls)
         else:
-            out, flags = self.superpose(*METHODS[method].coefficients(tri, ls)), None
+            out, flags = self.superpose(*METHODS[method].coefficients(ds, ls)), None
+            fix = METHODS[method].correction(ds, ls) if METHODS[method].correction else None
+            if fix is not None:
+                out = self.add_pixels(out, *fix)
+            if METHODS[method].clamp:
+                out = self.clamp(out)
         if env_img is not None:
             out += env_img
             info.notes.extend(env_notes)
@@ -214,7 +233,7 @@ def subsampled(dataset, lights, method, step):
     """``method``'s image on every ``step``-th pixel in each direction, by the reference backend (auto's measure)."""
     if METHODS[method].needs_depth:
         return NumpyRelighter(dataset).depth(lights, step=step)[0]
-    return _superposition(dataset, *METHODS[method].coefficients(dataset.triangulation, lights), step=step)
+    return _superposition(dataset, *METHODS[method].coefficients(dataset, lights), step=step)
 
 
 def choose(dataset, lights, tolerance, info):

@@ -1,0 +1,288 @@
+"""``rbf``: scattered-data interpolation over the k lights nearest a novel light's direction.
+
+Barycentric interpolation reads three images; on a real capture each is noisy and
+a highlight that moves between them is cut into three ghosts.  ``rbf`` fits, for
+each novel direction ``q``, the k dataset lights nearest to it with a linear
+polynomial in ``q``'s tangent plane plus inverse-multiquadric kernels on the
+chord between directions, with a ridge (Wahba's smoothing spline idea, local):
+
+    [Phi + ridge I   B] [a]   [y]        phi(r) = 1 / sqrt(1 + (eps r / h)^2)
+    [B^T             0] [b] = [0]        B = [1, s, t] (tangent-plane coordinates / h)
+
+The value at ``q`` is linear in the k images, so the method is a superposition of
+k images with weights that depend on ``q`` only, ``w = A^-1 v(q)``.  Where a
+pixel's neighbourhood holds clipped samples (``saturation``, docs/formats.md 2)
+they are left out and that pixel's weights solved again without them.  ``k``,
+``eps`` and ``ridge`` are chosen by leave-one-light-out cross-validation on the
+dataset's own lights (:func:`rbf_model`).  ``h`` is the dataset's light spacing.
+
+Outside the sampled region the fit extrapolates at most one light spacing past
+the region's edge (farther lights are evaluated there), since a linear fit far
+from its data is a guess.  bench/real.md measures it against the per-pixel fits
+of RTI tools (PTM, HSH) and barycentric on real photographs.
+
+References
+----------
+Wendland, "Scattered Data Approximation", 2005, ch. 8 (conditionally positive
+definite kernels with polynomial reproduction); Wahba, "Spline Models for
+Observational Data", 1990 (ridge by cross-validation).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from ..colour import eotf_inverse_sRGB
+from ..dataset.stack import decode_stack
+from .lightset import emission_factor
+
+__all__ = ["RBFParams", "RBFModel", "rbf_model", "rbf_coefficients", "rbf_clipped_correction", "PARAM_GRID",
+           "MIN_UNCLIPPED"]
+
+# The grid cross-validation searches: neighbours k (the cost of a relight grows with k: 9
+# images is 3 barycentric relights), kernel width eps (in light spacings), ridge.
+PARAM_GRID = {"k": (6, 9), "eps": (0.5, 1.0), "ridge": (0.003, 0.01, 0.03, 0.1, 0.3)}
+# A pixel's clipped samples are left out only while this many unclipped neighbours remain
+# (the polynomial has 3 terms; one more keeps the fit from interpolating exactly).
+MIN_UNCLIPPED = 4
+# Cross-validation: pixels it scores (a fixed subsample), and lights it holds out (spread over the set).
+CV_PIXELS = 8192
+CV_LIGHTS = 96
+# Extrapolation beyond the sampled region's edge, in light spacings.
+EXTRAPOLATE_SPACINGS = 1.0
+
+
+@dataclass(frozen=True)
+class RBFParams:
+    """``k`` neighbours, kernel width ``eps`` (light spacings), ``ridge``; ``cv_error``: the
+    leave-one-light-out error that chose them (8-bit sRGB levels, NaN when not measured)."""
+    k: int = 9
+    eps: float = 0.5
+    ridge: float = 0.1
+    cv_error: float = float("nan")
+
+
+@dataclass
+class RBFModel:
+    """A dataset's lights as the ``rbf`` method reads them."""
+    dirs: np.ndarray          # (N, 3) unit directions of the lights from the centre
+    spacing: float            # radians
+    params: RBFParams
+    tree: cKDTree = field(repr=False)
+    clipped_px: list | None = field(default=None, repr=False)  # per light: flat indices of its clipped pixels
+
+    def weights(self, q, *, exclude=None):
+        """The lights around unit direction ``q`` and their weights: (idx (k,), w (k,)), sum w = 1.
+
+        ``exclude``: lights to leave out (clipped samples, a held-out light); the nearest others are used.
+        """
+        k = min(self.params.k, len(self.dirs) - (0 if exclude is None else len(exclude)))
+        extra = 0 if exclude is None else len(exclude)
+        _, nb = self.tree.query(q, k=min(len(self.dirs), k + extra))
+        nb = np.atleast_1d(nb)
+        if exclude is not None:
+            nb = nb[~np.isin(nb, exclude)][:k]
+        return nb, solve_weights(self.dirs[nb], q, self.spacing, self.params)
+
+
+def solve_weights(dirs, q, spacing, params) -> np.ndarray:
+    """The interpolant's weights at unit ``q`` over lights ``dirs`` (n, 3): (n,) float64, summing to 1."""
+    n = len(dirs)
+    if n == 1:
+        return np.ones(1)
+    h = spacing
+    e1 = np.cross(q, (1.0, 0.0, 0.0) if abs(q[0]) < 0.9 else (0.0, 1.0, 0.0))
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(q, e1)
+    B = np.column_stack([np.ones(n), dirs @ e1 / h, dirs @ e2 / h])
+    m = 3 if n >= 3 else 1
+    B = B[:, :m]
+    chord = np.sqrt(np.maximum(2.0 - 2.0 * dirs @ dirs.T, 0.0))
+    A = np.zeros((n + m, n + m))
+    A[:n, :n] = 1.0 / np.sqrt(1.0 + (params.eps * chord / h) ** 2) + params.ridge * np.eye(n)
+    A[:n, n:] = B
+    A[n:, :n] = B.T
+    v = np.zeros(n + m)
+    v[:n] = 1.0 / np.sqrt(1.0 + (params.eps * np.sqrt(np.maximum(2.0 - 2.0 * dirs @ q, 0.0)) / h) ** 2)
+    v[n] = 1.0  # the polynomial at q: (1, 0, 0) in q's own tangent plane
+    try:
+        w = np.linalg.solve(A, v)[:n]
+    except np.linalg.LinAlgError:  # collinear neighbours: the least-squares solution
+        w = np.linalg.lstsq(A, v, rcond=None)[0][:n]
+    if not np.all(np.isfinite(w)):
+        w = np.full(n, 1.0 / n)
+    return w / w.sum() if abs(w.sum()) > 1e-12 else np.full(n, 1.0 / n)
+
+
+def rbf_model(dataset, *, params: RBFParams | None = None) -> RBFModel:
+    """The dataset's ``rbf`` model: its parameters chosen by cross-validation once (cached on the dataset)."""
+    cached = dataset.__dict__.get("_rbf_model")
+    if cached is not None and (params is None or cached.params == params):
+        return cached
+    tri = dataset.triangulation
+    clipped_px = None
+    if dataset.clipped is not None:
+        clipped_px = [np.flatnonzero(np.asarray(dataset.clipped[j])) for j in range(len(dataset.clipped))]
+    model = RBFModel(np.asarray(tri.dirs, np.float64), float(tri.spacing), params or RBFParams(),
+                     cKDTree(tri.dirs), clipped_px)
+    if params is None:
+        model.params = cross_validate(dataset, model)
+    dataset.__dict__["_rbf_model"] = model
+    return model
+
+
+def _evaluation_point(tri, lights, k, spacing) -> np.ndarray:
+    """Where light ``k`` is evaluated: its direction, or for a light outside the sampled region its
+    projection onto the edge moved at most :data:`EXTRAPOLATE_SPACINGS` towards it."""
+    q = lights.q[k] / np.linalg.norm(lights.q[k])
+    if not lights.outside[k]:
+        return q
+    p = tri.rel[lights.fb_idx[k]].T @ (lights.fb_w[k] / np.maximum(lights.fb_w[k].sum(), 1e-300))
+    p /= np.linalg.norm(p)
+    angle = math.acos(max(-1.0, min(1.0, float(p @ q))))
+    limit = EXTRAPOLATE_SPACINGS * spacing
+    if angle <= limit:
+        return q
+    # from p towards q by ``limit`` along the great circle: cos(limit) p + sin(limit) u, u the unit tangent
+    u = q - (p @ q) * p
+    u /= max(np.linalg.norm(u), 1e-300)
+    out = math.cos(limit) * p + math.sin(limit) * u
+    return out / np.linalg.norm(out)
+
+
+def _light_scale(tri, lights, k, idx, w) -> np.ndarray:
+    """Fixed-distance factors, as barycentric's: each image's inverse square about the centre."""
+    r = np.linalg.norm(tri.rel[idx], axis=1)
+    if lights.kinds[k] == 0:
+        qn = lights.q[k] / max(np.linalg.norm(lights.q[k]), 1e-300)
+        return r ** 2 / lights.dist[k] ** 2 * emission_factor(lights.nrm[k], qn)
+    rd = float(np.clip(w, 0.0, None) @ r / max(np.clip(w, 0.0, None).sum(), 1e-300))
+    return r ** 2 / rd ** 2
+
+
+def light_weights(dataset, lights):
+    """Per light of a :class:`LightSet`: (idx, weights with the fixed-distance factors, evaluation point)."""
+    tri = dataset.triangulation
+    model = rbf_model(dataset)
+    out = []
+    for k in range(len(lights.kinds)):
+        q = _evaluation_point(tri, lights, k, model.spacing)
+        idx, w = model.weights(q)
+        out.append((idx, w * _light_scale(tri, lights, k, idx, w), q))
+    return out
+
+
+def rbf_coefficients(dataset, lights):
+    """``rbf``: per light, k images with the interpolant's weights (clipped samples: :func:`rbf_clipped_correction`)."""
+    coef = {}
+    for k, (idx, s, _) in enumerate(light_weights(dataset, lights)):
+        for i, x in zip(idx.tolist(), s.tolist()):
+            coef[i] = coef.get(i, 0.0) + x * lights.inten[k].astype(np.float64)
+    idx = np.array(sorted(coef), dtype=np.int64)
+    return idx, np.array([coef[i] for i in idx], dtype=np.float32).reshape(len(idx), lights.inten.shape[1])
+
+
+def _pixels(stack, j, flat, width):
+    """Image ``j``'s values at flat pixel indices: (n, C) float32 (any stack type)."""
+    return decode_stack(stack[j, flat // width, flat % width])
+
+
+def rbf_clipped_correction(dataset, lights):
+    """What leaving clipped samples out changes: (flat pixel indices (n,), added values (n, C)), or None.
+
+    For each light, the pixels whose neighbourhood holds a clipped sample get weights solved
+    without those samples (when at least :data:`MIN_UNCLIPPED` remain); the result is the
+    difference from the plain superposition, to be added to it.
+    """
+    model = rbf_model(dataset)
+    if model.clipped_px is None:
+        return None
+    width = dataset.width
+    tri = dataset.triangulation
+    deltas = {}
+    for k, (idx, s, q) in enumerate(light_weights(dataset, lights)):
+        px = np.unique(np.concatenate([model.clipped_px[j] for j in idx]))
+        if not len(px):
+            continue
+        pattern = np.stack([np.isin(px, model.clipped_px[j], assume_unique=True) for j in idx], axis=1)
+        keys, inverse = np.unique(pattern, axis=0, return_inverse=True)
+        vals = np.stack([_pixels(dataset.images, j, px, width) for j in idx], axis=0)  # (k, n, C)
+        plain = np.einsum("j,jnc->nc", s, vals)
+        delta = np.zeros_like(plain)
+        for g, key in enumerate(keys):
+            keep = ~key
+            if keep.sum() < MIN_UNCLIPPED:
+                continue
+            rows = np.nonzero(inverse.ravel() == g)[0]
+            w = solve_weights(model.dirs[idx[keep]], q, model.spacing, model.params)
+            s2 = w * _light_scale(tri, lights, k, idx[keep], w)
+            delta[rows] = np.einsum("j,jnc->nc", s2, vals[keep][:, rows]) - plain[rows]
+        d = delta * lights.inten[k][None, :]
+        for p, v in zip(px.tolist(), d):
+            deltas[p] = deltas.get(p, 0.0) + v
+    if not deltas:
+        return None
+    flat = np.array(sorted(deltas), np.int64)
+    return flat, np.array([deltas[p] for p in flat], np.float32).reshape(len(flat), -1)
+
+
+def _cv_pixels(dataset) -> np.ndarray:
+    """The fixed pixel subsample cross-validation scores: inside the mask when there is one."""
+    n = dataset.width * dataset.height
+    pool = np.flatnonzero(dataset.mask) if dataset.mask is not None and dataset.mask.any() else np.arange(n)
+    if len(pool) > CV_PIXELS:
+        pool = np.random.default_rng(0).choice(pool, CV_PIXELS, replace=False)
+    return np.sort(pool)
+
+
+def cross_validate(dataset, model) -> RBFParams:
+    """The grid's parameters with the lowest leave-one-light-out error on the dataset's own lights.
+
+    Each held-out light's image is predicted from its k nearest others on a fixed pixel
+    subsample; pixels clipped in it or in a neighbour are not scored.  The error is the mean
+    absolute difference in 8-bit sRGB levels at the exposure that maps the subsample's median
+    to 18 % grey (a fixed, scene-independent viewing of linear data).
+    """
+    n = len(model.dirs)
+    if n < 8:
+        return model.params
+    flat = _cv_pixels(dataset)
+    width = dataset.width
+    vals = np.stack([_pixels(dataset.images, j, flat, width) for j in range(n)]).astype(np.float64)  # (N, P, C)
+    clip = np.zeros((n, len(flat)), bool)
+    if model.clipped_px is not None:
+        for j in range(n):
+            clip[j] = np.isin(flat, model.clipped_px[j])
+    med = float(np.median(vals[~clip])) if (~clip).any() else 0.0
+    exposure = 0.18 / med if med > 0 else 1.0
+    levels = 255.0 * eotf_inverse_sRGB(np.clip(vals * exposure, 0.0, 1.0))
+    held = np.arange(n) if n <= CV_LIGHTS else np.linspace(0, n - 1, CV_LIGHTS).round().astype(int)
+    best = None
+    for k in PARAM_GRID["k"]:
+        if k >= n - 1:
+            continue
+        # neighbours of each held-out light among the others (its own direction excluded)
+        _, nbs = model.tree.query(model.dirs[held], k=k + 1)
+        for eps in PARAM_GRID["eps"]:
+            for ridge in PARAM_GRID["ridge"]:
+                params = RBFParams(k, eps, ridge)
+                err_sum = 0.0
+                count = 0
+                for h, nb in zip(held, nbs):
+                    nb = nb[nb != h][:k]
+                    w = solve_weights(model.dirs[nb], model.dirs[h], model.spacing, params)
+                    pred = np.einsum("j,jpc->pc", w, vals[nb])
+                    ok = ~(clip[h] | clip[nb].any(axis=0))
+                    if not ok.any():
+                        continue
+                    lv = 255.0 * eotf_inverse_sRGB(np.clip(pred[ok] * exposure, 0.0, 1.0))
+                    err_sum += float(np.abs(lv - levels[h][ok]).sum())
+                    count += lv.size
+                err = err_sum / max(count, 1)
+                if best is None or err < best.cv_error:
+                    best = RBFParams(k, eps, ridge, err)
+    return best or model.params
