@@ -260,3 +260,20 @@ LENS_OMNIDIR_ABS = 1e-9
 # the rotation fitted to five exact direction pairs (Kabsch, float64): rounding of the SVD
 ROTATION_FIT_ABS = 1e-9
 ROTATION_RESIDUAL = 1e-6
+
+# 16-bit PNG round trip of a linear value: half a code in 65535, relative to the brightest value
+# (the unit-light image is the stored one divided by an intensity of 0.8 to 1.6: up to 1.25 codes).
+IMPORT_16BIT_REL = 2.0 / 65535
+
+# rbf against barycentric.  A made capture with noise (sigma 2 % of full scale) relit between its
+# light rings: rbf averages 9 noisy neighbours where barycentric reads 3 (measured 0.0084 against
+# 0.0093 mean absolute error, 1.11x): rbf must be at least 5 % better.
+RBF_NOISE_GAIN = 1.05
+# The DiLiGenT ball, every 4th light held out (bench/real.py): measured 2.29 against 3.85 levels
+# (1.68x; 13 of the 24 lights lie past the sampled region's edge, where barycentric projects and
+# rbf extrapolates one spacing): rbf must be at least 1.4x better.
+RBF_REAL_GAIN = 1.4
+# Clipped samples left out against kept, on the made capture's pixels near clipped samples: measured
+# 0.00212 against 0.00232 (a Lambertian sphere's clipped tops are only just above the clip level; on
+# the ball, 2.29 against 2.52 levels): leaving them out must not be worse.
+RBF_CLIPPED_GAIN = 1.0
