@@ -74,6 +74,7 @@ class RBFModel:
     params: RBFParams
     tree: cKDTree = field(repr=False)
     clipped_px: list | None = field(default=None, repr=False)  # per light: flat indices of its clipped pixels
+    last: tuple | None = field(default=None, repr=False)  # the last light set's weights (light_weights)
 
     def weights(self, q, *, exclude=None):
         """The lights around unit direction ``q`` and their weights: (idx (k,), w (k,)), sum w = 1.
@@ -168,11 +169,15 @@ def light_weights(dataset, lights):
     """Per light of a :class:`LightSet`: (idx, weights with the fixed-distance factors, evaluation point)."""
     tri = dataset.triangulation
     model = rbf_model(dataset)
+    key = (lights.q.tobytes(), lights.kinds.tobytes(), lights.dist.tobytes(), lights.nrm.tobytes())
+    if model.last is not None and model.last[0] == key:  # the superposition's, asked again by the correction
+        return model.last[1]
     out = []
     for k in range(len(lights.kinds)):
         q = _evaluation_point(tri, lights, k, model.spacing)
         idx, w = model.weights(q)
         out.append((idx, w * _light_scale(tri, lights, k, idx, w), q))
+    model.last = (key, out)
     return out
 
 
