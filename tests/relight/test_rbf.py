@@ -1,7 +1,6 @@
 """The ``rbf`` method: fewer errors than barycentric where samples are noisy or clipped, on made and real captures."""
 
 import json
-import logging
 from pathlib import Path
 
 import numpy as np
@@ -86,7 +85,6 @@ def test_clipped_samples_are_left_out(tmp_path):
 
 
 def test_sample_between_lights_rbf_no_worse_than_barycentric():
-    logging.getLogger("vidcomp").setLevel(logging.ERROR)
     ds = vc.load_dataset(SAMPLE / "dataset")
     for name in ("between_0", "between_1", "between_2", "several"):
         lights = vc.load_lights(SAMPLE / "truth" / f"{name}.json")
