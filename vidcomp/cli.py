@@ -75,6 +75,9 @@ def _build_parser():
                                    "sees one")
     r.add_argument("--compressed", action="store_true",
                    help="relight from the PCA written by 'vidcomp pack --compress' (nearest/barycentric)")
+    r.add_argument("--explain", action="store_true",
+                   help="report each fixed-distance method's leave-one-light-out error on the dataset's own "
+                        "lights (what auto's reference is chosen by) and rbf's cross-validated parameters")
     r.add_argument("--flags", metavar="FLAGS.png",
                    help="also write the per-pixel coverage flags (depth method: 1 light outside the sampled "
                         "region, 2 no depth, 4 light clamped to the minimum distance, 8 point outside the "
@@ -208,7 +211,7 @@ def _cmd_relight(args):
         raise InputError("--tolerance", f"must be a non-negative number, got {args.tolerance}")
     pipeline.relight_image(args.dataset, args.lights, args.output, method=args.method,
                            tolerance=_speed_choice(args), device=args.device, compressed=args.compressed,
-                           flags=args.flags)
+                           flags=args.flags, explain=args.explain)
     return 0
 
 

@@ -40,6 +40,8 @@ from .lights import DirectionalLight, PointLight, load_lights, load_lights_jsonl
 from .probe import ProbeStage, load_lens, save_lens
 from .probe.calibrate import calibrate, match_rotation
 from .relight import AUTO_TOLERANCE, METHODS
+from .relight.rbf import rbf_model
+from .relight.validate import method_errors
 from .shadow import active_region, estimate_noise, shadow_ratio
 
 __all__ = ["import_dataset", "Compositor", "CompositeJob", "composite", "composite_video", "RunStats", "relight_image",
@@ -117,6 +119,8 @@ class Compositor:
                 bg_method = "barycentric"  # the background dataset has no depth map (noted once, below)
                 if not self.notes:
                     self.notes.append("the background dataset has no depth map: it is relit with 'barycentric'")
+            if bg_method == "rbf":  # the background interpolates with the object's parameters: no seams in P
+                rbf_model(self.bg, params=rbf_model(self.ds).params)
             bg, _ = r_bg.relight(lights, method=bg_method)
             if obj.shape[2] == 1:
                 obj = _repeat3(obj)
@@ -348,9 +352,11 @@ def composite(job: CompositeJob):
 
 
 def relight_image(dataset, lights, output, *, method="auto", tolerance=AUTO_TOLERANCE, device="cpu",
-                  compressed=False, flags=None):
+                  compressed=False, flags=None, explain=False):
     """``vidcomp relight``: relight a dataset under a lighting file and write the image (and its flags).
 
+    ``explain``: also report each fixed-distance method's leave-one-light-out error on the dataset
+    (:func:`vidcomp.relight.validate.method_errors`) and ``rbf``'s cross-validated parameters.
     Returns the RelightInfo.
     """
     out = Path(output)
@@ -366,9 +372,17 @@ def relight_image(dataset, lights, output, *, method="auto", tolerance=AUTO_TOLE
     device = resolve_device(device)
     t0 = time.perf_counter()
     ds = load_dataset(dataset, compressed=compressed)
+    if ds.distant and any(isinstance(light, PointLight) for light in light_list):
+        raise InputError(lights, "holds a point light, which needs light distances; the dataset's lights are "
+                                 "distant (directions only): give directional lights")
     if compressed and METHODS.get(method) is not None and METHODS[method].needs_depth:
         raise InputError("--compressed", "the depth method needs the full images (use nearest or barycentric)")
     t1 = time.perf_counter()
+    if explain:
+        log.info("%s: %s", ds.root, method_errors(ds).describe())
+        p = rbf_model(ds).params
+        log.info("%s: rbf: k=%d, eps=%g, ridge=%g (cross-validated, %.2f levels)", ds.root, p.k, p.eps, p.ridge,
+                 p.cv_error)
     r = make_relighter(ds, device=device)
     img, info = r.relight(light_list, method=method, tolerance=tolerance)
     img = r.to_numpy(img)

@@ -14,8 +14,9 @@
                images are interpolated there and scaled by
                ``|P - L_s|^2 / |P - L|^2`` (paper section 2)
 ``auto``       the cheapest of these whose image differs from ``depth`` (or,
-               without a depth map, from ``barycentric``) by at most the
-               tolerance, measured on a sub-sampled grid inside the mask
+               without a depth map, from the method with the lowest
+               leave-one-light-out error on the dataset, :mod:`.validate`)
+               by at most the tolerance, on a sub-sampled grid in the mask
 =============  ==========================================================
 
 The fixed-distance methods are superpositions: each gives, per novel light,
@@ -111,7 +112,8 @@ METHODS = {
                   "(fixed distance)", rbf_clipped_correction, clamp=True),
     "depth": Method("depth", True, None,
                     "per-pixel ray through the light with inverse-square correction (needs the dataset's depth map)"),
-    "auto": Method("auto", False, None, "the cheapest method within the tolerance of depth"),
+    "auto": Method("auto", False, None, "the cheapest method within the tolerance of depth (without a depth "
+                                        "map: of the method most accurate on the dataset's own lights)"),
 }
 
 

@@ -40,7 +40,7 @@ from ..colour import eotf_inverse_sRGB
 from ..dataset.stack import decode_stack
 from .lightset import emission_factor
 
-__all__ = ["RBFParams", "RBFModel", "rbf_model", "rbf_coefficients", "rbf_clipped_correction", "PARAM_GRID",
+__all__ = ["RBFParams", "RBFModel", "CVSamples", "cv_samples", "rbf_model", "rbf_coefficients", "rbf_clipped_correction", "PARAM_GRID",
            "MIN_UNCLIPPED"]
 
 # The grid cross-validation searches: neighbours k (the cost of a relight grows with k: 9
@@ -244,20 +244,34 @@ def _cv_pixels(dataset) -> np.ndarray:
     return np.sort(pool)
 
 
-def cross_validate(dataset, model) -> RBFParams:
-    """The grid's parameters with the lowest leave-one-light-out error on the dataset's own lights.
+@dataclass
+class CVSamples:
+    """The dataset's lights on cross-validation's fixed pixel subsample, as sRGB levels can score them.
 
-    Each held-out light's image is predicted from its k nearest others on a fixed pixel
-    subsample; pixels clipped in it or in a neighbour are not scored.  The error is the mean
-    absolute difference in 8-bit sRGB levels at the exposure that maps the subsample's median
-    to 18 % grey (a fixed, scene-independent viewing of linear data).
+    vals : (N, P, C) float64 linear values;  clip : (N, P) bool clipped samples
+    levels : (N, P, C) 8-bit sRGB levels at ``exposure``;  held : the lights held out in turn
+    """
+    vals: np.ndarray
+    clip: np.ndarray
+    exposure: float
+    levels: np.ndarray
+    held: np.ndarray
+
+    def error(self, h, pred, ok) -> tuple[float, int]:
+        """Sum of absolute level differences of ``pred`` (P, C) from light ``h`` on pixels ``ok``, and their count."""
+        lv = 255.0 * eotf_inverse_sRGB(np.clip(pred[ok] * self.exposure, 0.0, 1.0))
+        return float(np.abs(lv - self.levels[h][ok]).sum()), lv.size
+
+
+def cv_samples(dataset, model) -> CVSamples:
+    """:class:`CVSamples` of a dataset: a fixed subsample of its pixels (in the mask), every light.
+
+    The exposure maps the subsample's median to 18 % grey: a fixed, scene-independent viewing of
+    linear data, so that errors read as gray levels whatever the capture's scale.
     """
     n = len(model.dirs)
-    if n < 8:
-        return model.params
     flat = _cv_pixels(dataset)
-    width = dataset.width
-    vals = np.stack([_pixels(dataset.images, j, flat, width) for j in range(n)]).astype(np.float64)  # (N, P, C)
+    vals = np.stack([_pixels(dataset.images, j, flat, dataset.width) for j in range(n)]).astype(np.float64)
     clip = np.zeros((n, len(flat)), bool)
     if model.clipped_px is not None:
         for j in range(n):
@@ -266,27 +280,37 @@ def cross_validate(dataset, model) -> RBFParams:
     exposure = 0.18 / med if med > 0 else 1.0
     levels = 255.0 * eotf_inverse_sRGB(np.clip(vals * exposure, 0.0, 1.0))
     held = np.arange(n) if n <= CV_LIGHTS else np.linspace(0, n - 1, CV_LIGHTS).round().astype(int)
+    return CVSamples(vals, clip, exposure, levels, held)
+
+
+def cross_validate(dataset, model) -> RBFParams:
+    """The grid's parameters with the lowest leave-one-light-out error on the dataset's own lights.
+
+    Each held-out light's image is predicted from its k nearest others on the fixed pixel
+    subsample of :func:`cv_samples`; pixels clipped in it or in a neighbour are not scored.
+    The error is the mean absolute difference in 8-bit sRGB levels.
+    """
+    n = len(model.dirs)
+    if n < 8:
+        return model.params
+    cv = cv_samples(dataset, model)
     best = None
     for k in PARAM_GRID["k"]:
         if k >= n - 1:
             continue
         # neighbours of each held-out light among the others (its own direction excluded)
-        _, nbs = model.tree.query(model.dirs[held], k=k + 1)
+        _, nbs = model.tree.query(model.dirs[cv.held], k=k + 1)
         for eps in PARAM_GRID["eps"]:
             for ridge in PARAM_GRID["ridge"]:
                 params = RBFParams(k, eps, ridge)
-                err_sum = 0.0
-                count = 0
-                for h, nb in zip(held, nbs):
+                err_sum, count = 0.0, 0
+                for h, nb in zip(cv.held, nbs):
                     nb = nb[nb != h][:k]
                     w = solve_weights(model.dirs[nb], model.dirs[h], model.spacing, params)
-                    pred = np.einsum("j,jpc->pc", w, vals[nb])
-                    ok = ~(clip[h] | clip[nb].any(axis=0))
-                    if not ok.any():
-                        continue
-                    lv = 255.0 * eotf_inverse_sRGB(np.clip(pred[ok] * exposure, 0.0, 1.0))
-                    err_sum += float(np.abs(lv - levels[h][ok]).sum())
-                    count += lv.size
+                    ok = ~(cv.clip[h] | cv.clip[nb].any(axis=0))
+                    if ok.any():
+                        e, c = cv.error(h, np.einsum("j,jpc->pc", w, cv.vals[nb]), ok)
+                        err_sum, count = err_sum + e, count + c
                 err = err_sum / max(count, 1)
                 if best is None or err < best.cv_error:
                     best = RBFParams(k, eps, ridge, err)

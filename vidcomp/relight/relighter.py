@@ -24,6 +24,7 @@ from .environment import environment_coefficients
 from .kernels import CLAMPED, MISSED, NO_DEPTH, OUTSIDE, depth_relight, flag_counts, superpose, superpose_sub
 from .lightset import MIN_DISTANCE_FRACTION, expand_lights, light_set, output_channels
 from .methods import METHODS, validate_method
+from .validate import method_errors
 
 __all__ = ["Relighter", "NumpyRelighter", "RelightInfo", "relight", "choose", "subsampled", "AUTO_TOLERANCE", "AUTO_STEP",
            "AUTO_MARGIN"]
@@ -233,17 +234,28 @@ def subsampled(dataset, lights, method, step):
     """``method``'s image on every ``step``-th pixel in each direction, by the reference backend (auto's measure)."""
     if METHODS[method].needs_depth:
         return NumpyRelighter(dataset).depth(lights, step=step)[0]
-    return _superposition(dataset, *METHODS[method].coefficients(dataset, lights), step=step)
+    out = _superposition(dataset, *METHODS[method].coefficients(dataset, lights), step=step)
+    return np.maximum(out, 0.0, out=out) if METHODS[method].clamp else out
 
 
 def choose(dataset, lights, tolerance, info):
     """``auto``: the cheapest method within ``tolerance`` of the reference on a sub-sampled grid.
 
-    Measured by the reference backend whichever backend then relights (a sub-sampled
-    grid costs 1/16 of a picture).  Fills ``info.auto_errors`` and a note; returns the name.
+    The reference is ``depth`` where the dataset has a depth map; otherwise the fixed-distance
+    method with the lowest leave-one-light-out error on the dataset's own lights
+    (:func:`vidcomp.relight.validate.method_errors`: ``rbf`` on noisy real captures, often
+    ``barycentric`` on clean renders).  Candidates are tried cheapest first (``nearest``,
+    ``barycentric``, ``rbf``).  Measured by the reference backend whichever backend then relights
+    (a sub-sampled grid costs 1/16 of a picture).  Fills ``info.auto_errors`` and a note; returns
+    the name.
     """
     has_depth = dataset.points is not None
-    reference = "depth" if has_depth else "barycentric"
+    learned = None
+    if has_depth:
+        reference = "depth"
+    else:
+        learned = method_errors(dataset)
+        reference = learned.best() or "barycentric"
     ref = subsampled(dataset, lights, reference, AUTO_STEP)
     if dataset.mask is not None:
         mask = dataset.mask[::AUTO_STEP, ::AUTO_STEP]
@@ -253,7 +265,7 @@ def choose(dataset, lights, tolerance, info):
         mask = np.ones(ref.shape[:2], bool)
     ref_levels = srgb8_levels(ref, mask)
     chosen = reference
-    for cand in ("nearest", "barycentric"):
+    for cand in ("nearest", "barycentric") if has_depth else ("nearest", "barycentric", "rbf"):
         if cand == reference:
             break
         img = subsampled(dataset, lights, cand, AUTO_STEP)
@@ -267,8 +279,9 @@ def choose(dataset, lights, tolerance, info):
         if bound <= tolerance:
             chosen = cand
             break
+    why = f"; reference chosen by {learned.describe()}" if learned is not None and learned.errors else ""
     msg = (f"auto chose '{chosen}' (tolerance {tolerance:g} gray levels; measured against {reference}: "
-           + ", ".join(f"{k} {v:.2f}" for k, v in info.auto_errors.items()) + ")")
+           + ", ".join(f"{k} {v:.2f}" for k, v in info.auto_errors.items()) + ")" + why)
     log.debug(msg)  # the caller reports info.notes (the CLI prints them)
     info.notes.append(msg)
     return chosen
