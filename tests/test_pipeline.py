@@ -243,21 +243,22 @@ def test_background_matched_by_position_in_any_order(tmp_path):
 
 
 def test_resume_after_a_negative_offset_keys_on_output_frames(tmp_path):
-    """With --offset -2 output frame k is video frame k + 2: a resumed run writes each missing output frame,
-    identical to the uninterrupted run's."""
+    """With --offset -2 the first two video frames have no lights: the outputs are frames 2 to 23, each
+    under its input frame's number; a resumed run writes each missing one, identical to the uninterrupted
+    run's."""
     seq = tmp_path / "seq"
     seq.mkdir()
     pattern = str(seq / "%04d.png")
     argv = ["composite", "--dataset", str(SAMPLE / "dataset"), "--video", FRAMES, "--lights", LIGHTS,
             "--method", "barycentric", "--offset", "-2", "--no-progress", "-o", pattern]
     assert main(argv) == 0
-    full = {k: read_image(pattern % k, raw=True) for k in range(22)}
-    assert not Path(pattern % 22).exists()
-    for k in range(9, 22):
+    assert sorted(p.name for p in seq.glob("*.png")) == [f"{k:04d}.png" for k in range(2, 24)]
+    full = {k: read_image(pattern % k, raw=True) for k in range(2, 24)}
+    for k in (2, 5, *range(9, 24)):
         Path(pattern % k).unlink()
     assert main(argv + ["--resume"]) == 0
-    assert sorted(p.name for p in seq.glob("*.png")) == [f"{k:04d}.png" for k in range(22)]
-    assert all(np.array_equal(read_image(pattern % k, raw=True), full[k]) for k in range(22))
+    assert sorted(p.name for p in seq.glob("*.png")) == [f"{k:04d}.png" for k in range(2, 24)]
+    assert all(np.array_equal(read_image(pattern % k, raw=True), full[k]) for k in range(2, 24))
 
 
 def test_unwritable_outputs_are_refused_before_any_work(tmp_path, capsys):

@@ -94,8 +94,9 @@ def _build_parser():
                                    "all other pixels are left unchanged.")
     c.add_argument("--dataset", required=True, metavar="DATASET", help="object dataset (with 'background')")
     c.add_argument("--video", required=True, metavar="VIDEO",
-                   help="video file, image sequence (frames/%%04d.png), capture device (/dev/video0 or an index) "
-                        "or stream (rtsp://, udp://, pipe: or - for standard input)")
+                   help="video file, image sequence (frames/%%04d.png, frames/####.exr, @@@@, $F4: any start "
+                        "number), capture device (/dev/video0 or an index), stream (rtsp://, udp://) or - for "
+                        "standard input (a file on a pipe: every frame)")
     src = c.add_mutually_exclusive_group(required=True)
     src.add_argument("--lights", metavar="LIGHTS.jsonl", help="lights per frame (docs/formats.md 3.2)")
     src.add_argument("--probe", metavar="PROBE", help="fisheye radiance-map video (needs --calib)")
@@ -109,11 +110,16 @@ def _build_parser():
     c.add_argument("--video-color", default="srgb", choices=("srgb", "linear"),
                    help="transfer function of the video's values (default srgb); the output is encoded the same way")
     c.add_argument("--offset", type=int, default=0, metavar="N", help="video frame i uses the lights of frame i+N")
+    c.add_argument("--fps", type=float, metavar="RATE", help="an image sequence's frame rate (default 24)")
+    c.add_argument("--live", action="store_true",
+                   help="the source arrives in real time: frames are dropped when compositing is slower "
+                        "(the default for devices and network streams; files, sequences and pipes are read whole)")
     c.add_argument("--crf", type=int, default=18, help="H.264 quality for video outputs (0-51, lower is better)")
     c.add_argument("--exr-layers", metavar="PATTERN",
                    help="also write a multi-layer EXR per frame (e.g. layers/%%04d.exr): RGBA composite, "
                         "object.RGB, P.RGB, active.Y")
-    c.add_argument("--resume", action="store_true", help="image-sequence output: continue after the last frame written")
+    c.add_argument("--resume", action="store_true",
+                   help="image-sequence output: write only the frames whose files are not there yet")
     c.add_argument("--no-progress", action="store_true", help="no progress bar")
     c.add_argument("-o", "--output", required=True, metavar="OUT", help="video file (.mp4, .mkv, .mov) or image "
                                                                           "pattern (out/%%04d.png)")
@@ -221,7 +227,8 @@ def _cmd_composite(args):
         calib=args.calib, probe_gain=args.probe_gain, probe_color=args.probe_color,
         active_region=args.active_region, method=args.method, tolerance=_speed_choice(args),
         video_color=args.video_color, offset=args.offset, device=args.device, crf=args.crf,
-        exr_layers=args.exr_layers, resume=args.resume, progress=not args.no_progress and not args.quiet)
+        exr_layers=args.exr_layers, resume=args.resume, progress=not args.no_progress and not args.quiet,
+        fps=args.fps, live=True if args.live else None)
     stats, comp = pipeline.composite(job)
     for note in stats.notes + comp.notes:
         log.warning("%s", note)

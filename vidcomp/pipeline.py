@@ -35,6 +35,7 @@ from .dataset import decode_stack, load_dataset, match_background, pack_compress
 from .dataset.importer import import_capture
 from .errors import InputError
 from .io.images import WRITE_FORMATS, atomic_path, check_output, read_image, write_image
+from .io.sequence import find_frames, parse_pattern
 from .io.video import Prefetcher, check_sink, is_pattern, open_sink, open_source
 from .lights import DirectionalLight, PointLight, load_lights, load_lights_jsonl
 from .probe import ProbeStage, load_lens, save_lens
@@ -190,16 +191,15 @@ def lights_source(*, lights=None, probe=None, calib=None, probe_gain=1.0, probe_
 
 
 def composite_video(compositor, source, lights_per_frame, sink, *, offset=0, transfer="srgb", progress=True,
-                    layers_pattern=None, start=0):
+                    layers_pattern=None, done=frozenset()):
     """The frame loop: returns :class:`RunStats`.
 
     ``lights_per_frame`` (any iterable of per-frame light lists; its ``frames``
-    or ``len`` is used when known) lights video frame ``i`` with its entry
-    ``i + offset``.  Output frames before ``start`` are skipped (``--resume``;
-    output frame 0 is the first video frame with lights: ``-offset`` for a
-    negative offset).  The
-    sink is closed in every case: on KeyboardInterrupt it keeps the frames
-    done (a valid, playable file).
+    or ``len`` is used when known) lights the ``i``-th video frame with its entry
+    ``i + offset``.  Each output frame carries its input frame's number (an image
+    sequence's own, else the frame's index from 0); numbers in ``done`` are
+    skipped (``--resume``).  The sink is closed in every case: on
+    KeyboardInterrupt it keeps the frames done (a valid, playable file).
     """
     stats = RunStats()
     total_lights = getattr(lights_per_frame, "frames", None)
@@ -228,23 +228,24 @@ def composite_video(compositor, source, lights_per_frame, sink, *, offset=0, tra
             if lights is None:
                 stats.notes.append(f"the lights cover {j} frames; the video has more: stopped at frame {i}")
                 break
-            if i + min(offset, 0) < start:  # the output frame this video frame makes is done (--resume)
+            number = source.numbers[i] if source.numbers is not None else i
+            if number in done:  # this frame's output is there already (--resume)
                 continue
             if frame.shape[:2] != (compositor.ds.height, compositor.ds.width):
                 raise InputError(source.name, f"frame is {frame.shape[1]}x{frame.shape[0]}, the dataset is "
                                               f"{compositor.ds.width}x{compositor.ds.height}")
             out = compositor.frame(frame, lights, transfer=transfer)
-            sink.write(out)
+            sink.write(out, number)
             if layers_pattern:
-                _write_layers(layers_pattern % i, compositor, lights, out, transfer)
+                _write_layers(parse_pattern(layers_pattern).path(number), compositor, lights, out, transfer)
             stats.frames += 1
             if bar is not None:
                 bar.update(1)
         else:
             if seen == 0:  # nothing to composite: an error, not an empty success
                 raise InputError(source.name, "has no decodable frame")
-            if source.frames is not None and total_lights is not None and total_lights - offset > stats.frames + start:
-                stats.notes.append(f"the video ended after {stats.frames + start} frames; the lights cover "
+            if source.frames is not None and total_lights is not None and total_lights - offset > seen:
+                stats.notes.append(f"the video ended after {seen} frames; the lights cover "
                                    f"{total_lights - offset}")
         ok = True
     except KeyboardInterrupt:
@@ -306,6 +307,8 @@ class CompositeJob:
     exr_layers: str | None = None
     resume: bool = False
     progress: bool = True
+    fps: float | None = None    # an image sequence's rate (default 24)
+    live: bool | None = None    # the source arrives in real time (default: devices and network streams)
 
 
 def composite(job: CompositeJob):
@@ -328,7 +331,9 @@ def composite(job: CompositeJob):
         if a.shape[:2] != (ds.height, ds.width):
             raise InputError(job.active_region, f"is {a.shape[1]}x{a.shape[0]}, the dataset is {ds.width}x{ds.height}")
         active = a.max(axis=2) > 0
-    source = open_source(job.video)
+    if job.fps is not None and not (0 < job.fps <= 1000):
+        raise InputError("--fps", f"must be a positive rate of at most 1000, got {job.fps}")
+    source = open_source(job.video, fps=job.fps, live=job.live)
     if (source.width, source.height) != (ds.width, ds.height):
         source.close()
         raise InputError(job.video, f"video is {source.width}x{source.height}, the dataset is {ds.width}x{ds.height}")
@@ -339,15 +344,17 @@ def composite(job: CompositeJob):
     if source.frames is not None and stage.frames is not None and source.frames != stage.frames - job.offset:
         log.warning("%s has %d frames, %s lights %d (offset %d): compositing the frames both cover",
                     job.video, source.frames, job.lights, stage.frames, job.offset)
-    start = 0
+    done = frozenset()
     if job.resume:
-        while Path(job.output % start).is_file():
-            start += 1
-        log.info("resuming at frame %d", start)
+        try:
+            done = frozenset(find_frames(parse_pattern(job.output)))
+        except InputError:  # nothing written yet
+            done = frozenset()
+        log.info("resuming: %d frames are written already", len(done))
     comp = Compositor(ds, bg, active=active, method=job.method, tolerance=job.tolerance, device=device)
-    sink = open_sink(job.output, ds.width, ds.height, source.fps, crf=job.crf, start=start)
+    sink = open_sink(job.output, ds.width, ds.height, source.fps, crf=job.crf)
     stats = composite_video(comp, source, stage, sink, offset=job.offset, transfer=job.video_color,
-                            progress=job.progress, layers_pattern=job.exr_layers, start=start)
+                            progress=job.progress, layers_pattern=job.exr_layers, done=done)
     return stats, comp
 
 

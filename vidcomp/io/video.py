@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import os
 import queue
-import re
 import threading
 from dataclasses import dataclass
 from fractions import Fraction
@@ -27,20 +26,24 @@ import numpy as np
 
 from ..errors import InputError
 from .images import check_output, read_image, write_image
+from .sequence import find_frames, is_pattern, parse_pattern
 
-__all__ = ["open_source", "open_sink", "VideoSource", "is_pattern", "LIVE_PREFIXES"]
+__all__ = ["open_source", "open_sink", "VideoSource", "is_pattern", "sequence_files", "LIVE_PREFIXES",
+           "SEQUENCE_FPS"]
 
-LIVE_PREFIXES = ("rtsp://", "rtmp://", "udp://", "tcp://", "http://", "https://", "srt://", "pipe:")
+# Network sources arrive in real time; a pipe (``-``, ``pipe:``) carries a file and is read whole.
+LIVE_PREFIXES = ("rtsp://", "rtmp://", "udp://", "tcp://", "http://", "https://", "srt://")
 _VIDEO_EXT = {".mp4", ".mov", ".mkv", ".avi", ".webm", ".m4v"}
-
-
-def is_pattern(spec: str) -> bool:
-    return bool(re.search(r"%0?\d*d", str(spec)))
+# The rate of an image sequence unless told (--fps): film's.
+SEQUENCE_FPS = Fraction(24)
 
 
 @dataclass
 class VideoSource:
-    """Iterate over frames.  ``live``: frames arrive in real time (devices, network, pipes)."""
+    """Iterate over frames.  ``live``: frames arrive in real time (devices, network streams).
+
+    ``numbers``: the frame numbers of an image sequence's frames, in order (None: 0, 1, ...).
+    """
     name: str
     width: int
     height: int
@@ -49,6 +52,7 @@ class VideoSource:
     live: bool
     _iter: object = None
     _close: object = None
+    numbers: list | None = None
 
     def __iter__(self):
         return self._iter
@@ -75,12 +79,20 @@ def _rgb(frame):
         return frame.to_ndarray(format="rgb24")
 
 
-def open_source(spec: str) -> VideoSource:
-    """Open a video: a file, an image sequence (printf pattern), a capture device or a stream URL."""
+def open_source(spec: str, *, fps=None, live: bool | None = None) -> VideoSource:
+    """Open a video: a file, an image sequence (io/sequence.py names), a capture device, a stream URL, or
+    ``-`` (standard input).
+
+    ``fps``: an image sequence's rate (default :data:`SEQUENCE_FPS`).  ``live``: frames arrive in real
+    time and may be dropped when processing is slower; default: devices and network streams are live,
+    files, sequences and pipes are not (a pipe carries a file: every frame, in order).
+    """
     spec = str(spec)
     if is_pattern(spec):
-        return _open_sequence(spec)
-    live = spec.startswith(LIVE_PREFIXES) or spec.startswith("/dev/video") or spec.isdigit() or spec == "-"
+        return _open_sequence(spec, Fraction(fps) if fps else SEQUENCE_FPS)
+    stream_like = spec.startswith(LIVE_PREFIXES) or spec.startswith("/dev/video") or spec.isdigit()
+    if live is None:
+        live = stream_like
     options = {}
     fmt = None
     target = spec
@@ -88,12 +100,12 @@ def open_source(spec: str) -> VideoSource:
         fmt, target = "v4l2", (spec if not spec.isdigit() else f"/dev/video{spec}")
     elif spec == "-":
         target = "pipe:0"
-    elif not live and not os.path.isfile(spec):
+    elif not stream_like and not spec.startswith("pipe:") and not os.path.isfile(spec):
         raise InputError(spec, "no such video file")
     if spec.startswith("rtsp://"):
         options["rtsp_transport"] = "tcp"
     try:
-        container = av.open(target, format=fmt, options=options, timeout=10.0 if live else None)
+        container = av.open(target, format=fmt, options=options, timeout=10.0 if stream_like else None)
     except Exception as exc:  # av raises many types; all mean "cannot open"
         raise InputError(spec, f"cannot open video ({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})") from None
     if not container.streams.video:
@@ -114,26 +126,15 @@ def open_source(spec: str) -> VideoSource:
                        None if live else frames, live, gen(), container.close)
 
 
-def sequence_files(pattern) -> list:
-    """The files of an image sequence (a printf pattern), numbered from 0 or from 1, in order."""
-    files = []
-    i = 0
-    while True:
-        p = pattern % i
-        if not os.path.isfile(p):
-            if i == 0 and os.path.isfile(pattern % 1):
-                i = 1
-                continue
-            break
-        files.append(p)
-        i += 1
-    if not files:
-        raise InputError(pattern, "image sequence has no frames (tried frame 0 and 1)")
-    return files
+def sequence_files(spec) -> tuple[list, list]:
+    """An image sequence's frame numbers and file paths, in order (found in its directory)."""
+    pattern = parse_pattern(spec)
+    numbers = find_frames(pattern)
+    return numbers, [pattern.path(n) for n in numbers]
 
 
-def _open_sequence(pattern):
-    files = sequence_files(pattern)
+def _open_sequence(spec, fps):
+    numbers, files = sequence_files(spec)
     first = read_image(files[0], raw=True)
     h, w = first.shape[:2]
 
@@ -145,7 +146,7 @@ def _open_sequence(pattern):
             if img.shape[2] == 1:
                 img = np.repeat(img, 3, axis=2)
             yield np.clip(np.rint(img[:, :, :3] * 255.0), 0, 255).astype(np.uint8)
-    return VideoSource(pattern, w, h, Fraction(24), len(files), False, gen(), None)
+    return VideoSource(spec, w, h, fps, len(files), False, gen(), None, numbers)
 
 
 class _VideoSink:
@@ -169,7 +170,7 @@ class _VideoSink:
                 pass
         self.count = 0
 
-    def write(self, frame_u8):
+    def write(self, frame_u8, number=None):
         f = av.VideoFrame.from_ndarray(np.ascontiguousarray(frame_u8), format="rgb24")
         f = f.reformat(format="yuv420p", dst_colorspace=1, dst_color_range=1)
         for pkt in self.stream.encode(f):
@@ -190,13 +191,15 @@ class _VideoSink:
 
 
 class _SequenceSink:
-    def __init__(self, pattern, start=0):
-        self.pattern = pattern
-        self.count = start
+    """Frame ``number`` into the pattern's file of that number (io/sequence.py names)."""
 
-    def write(self, frame_u8):
+    def __init__(self, spec):
+        self.pattern = parse_pattern(spec)
+        self.count = 0
+
+    def write(self, frame_u8, number):
         # the frames hold encoded values already: written as they are, bit for bit
-        write_image(self.pattern % self.count, frame_u8.astype(np.float32) / 255.0, pixel_format="uint8",
+        write_image(self.pattern.path(number), frame_u8.astype(np.float32) / 255.0, pixel_format="uint8",
                     transfer="linear")
         self.count += 1
 
@@ -209,6 +212,7 @@ def check_sink(spec: str) -> None:
     directory, a path that is a directory."""
     spec = str(spec)
     if is_pattern(spec):
+        parse_pattern(spec)  # a bad token is refused here
         d = os.path.dirname(spec) or "."
         if not os.path.isdir(d):
             raise InputError(spec, f"output directory {d} does not exist")
@@ -220,11 +224,14 @@ def check_sink(spec: str) -> None:
     check_output(path)
 
 
-def open_sink(spec: str, width, height, fps, *, crf=18, start=0):
-    """A video file (by extension) or an image sequence (printf pattern), checked by :func:`check_sink`."""
+def open_sink(spec: str, width, height, fps, *, crf=18):
+    """A video file (by extension) or an image sequence (io/sequence.py names), checked by :func:`check_sink`.
+
+    ``sink.write(frame, number)``: a sequence writes the frame under its number; a video in order.
+    """
     check_sink(spec)
     if is_pattern(str(spec)):
-        return _SequenceSink(str(spec), start)
+        return _SequenceSink(str(spec))
     return _VideoSink(Path(spec), width, height, fps, crf)
 
 

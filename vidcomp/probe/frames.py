@@ -33,7 +33,7 @@ def probe_frames(spec: str, *, color: str = "srgb"):
             yield _decode(img, floaty, color)
         return one(), (img.shape[1], img.shape[0]), None
     if is_pattern(spec) and ext in _FLOAT_EXT:
-        files = sequence_files(spec)
+        _, files = sequence_files(spec)
         first = read_image(files[0], raw=True)
 
         def seq():
