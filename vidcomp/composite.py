@@ -20,7 +20,8 @@ from ._jit import COMPOSITING
 from .colour import SRGB8, eotf_inverse_sRGB, eotf_sRGB
 from .shadow import P_MAX, ratio_constant, regularised_ratio
 
-__all__ = ["feather", "composite_frame", "composite_fused", "encode_u8", "decode_u8", "ENCODE_TABLES"]
+__all__ = ["feather", "composite_frame", "composite_fused", "composite_float", "encode_u8", "decode_u8",
+           "decode_float", "ENCODE_TABLES"]
 
 FEATHER_SIGMA = 0.8  # pixels: the mask edge becomes a ~2-pixel ramp, below any visible seam
 
@@ -38,6 +39,12 @@ def feather(mask, sigma: float = FEATHER_SIGMA):
 def decode_u8(frame_u8, transfer: str):
     """8-bit encoded frame -> linear float32."""
     v = frame_u8.astype(np.float32) / 255.0
+    return eotf_sRGB(v) if transfer == "srgb" else v
+
+
+def decode_float(frame, transfer: str):
+    """Float encoded frame (a plate's values as stored) -> linear float32 (sRGB: the curve, extended above 1)."""
+    v = np.asarray(frame, np.float32)
     return eotf_sRGB(v) if transfer == "srgb" else v
 
 
@@ -142,4 +149,52 @@ def composite_fused(frame_u8, obj, bg, noise, alpha, region, *, transfer="srgb",
     _fused(np.ascontiguousarray(frame_u8), np.ascontiguousarray(obj, np.float32),
            np.ascontiguousarray(bg, np.float32), np.ascontiguousarray(alpha, np.float32),
            np.ascontiguousarray(region), k2, np.float32(P_MAX), dec, thr, _START[transfer], out)
+    return out
+
+
+@COMPOSITING(cache=False, inline="always")
+def _srgb_decode(v):
+    if v <= np.float32(0.04045):
+        return max(v, np.float32(0.0)) / np.float32(12.92)
+    return ((v + np.float32(0.055)) / np.float32(1.055)) ** np.float32(2.4)
+
+
+@COMPOSITING(cache=False, inline="always")
+def _srgb_encode(v):
+    if v <= np.float32(0.0031308):
+        return max(v, np.float32(0.0)) * np.float32(12.92)
+    return np.float32(1.055) * v ** np.float32(1.0 / 2.4) - np.float32(0.055)
+
+
+@COMPOSITING(parallel=True, error_model="numpy")
+def _fused_float(frame, obj, bg, alpha, region, k2, pmax, srgb, out):
+    h, w, _ = frame.shape
+    for y in nb.prange(h):
+        for x in range(w):
+            if not region[y, x]:
+                for c in range(3):
+                    out[y, x, c] = frame[y, x, c]
+                continue
+            a = alpha[y, x]
+            for c in range(3):
+                o = obj[y, x, c]
+                p = regularised_ratio(o, bg[y, x, c], k2, pmax)
+                f = frame[y, x, c]
+                lin = _srgb_decode(f) if srgb else f
+                v = a * o + (np.float32(1.0) - a) * lin * p
+                out[y, x, c] = _srgb_encode(v) if srgb else v
+
+
+def composite_float(frame, obj, bg, noise, alpha, region, *, transfer="linear", out=None):
+    """:func:`composite_fused` for float frames (EXR, float TIFF, 16-bit plates): nothing is rounded or clipped.
+
+    ``frame`` : (H, W, 3) float32, the plate's values as stored (encoded with ``transfer``; linear
+    plates may exceed 1).  Returns float32 (H, W, 3), equal to ``frame`` bit for bit outside ``region``.
+    """
+    if out is None:
+        out = np.empty_like(frame, dtype=np.float32)
+    k2 = ratio_constant(noise)
+    _fused_float(np.ascontiguousarray(frame, np.float32), np.ascontiguousarray(obj, np.float32),
+                 np.ascontiguousarray(bg, np.float32), np.ascontiguousarray(alpha, np.float32),
+                 np.ascontiguousarray(region), k2, np.float32(P_MAX), transfer == "srgb", out)
     return out

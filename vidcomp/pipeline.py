@@ -30,7 +30,7 @@ import OpenImageIO as oiio
 from tqdm import tqdm
 
 from .backend import make_relighter, resolve_device
-from .composite import composite_fused, decode_u8, feather
+from .composite import composite_float, composite_fused, decode_float, decode_u8, feather
 from .dataset import decode_stack, load_dataset, match_background, pack_compressed, pack_dataset
 from .dataset.importer import import_capture
 from .errors import InputError
@@ -139,8 +139,13 @@ class Compositor:
         return obj, shadow_ratio(obj, bg, self.noise)
 
     def frame(self, frame_u8, lights, *, transfer="srgb"):
-        """The composited frame, (H, W, 3) uint8 encoded like the input."""
+        """The composited frame, encoded like the input: (H, W, 3) uint8, or float32 for a float frame
+        (EXR, float or 16-bit plates: kept float end to end, :func:`vidcomp.composite.composite_float`)."""
         obj, bg = self.relit(lights)
+        if frame_u8.dtype != np.uint8:
+            r = self.relighters[0]
+            return composite_float(frame_u8, r.to_numpy(obj), self.relighters[1].to_numpy(bg), self.noise,
+                                   self.alpha, self.region, transfer=transfer)
         if self.relighters[0].backend == "numpy":
             return composite_fused(frame_u8, obj, bg, self.noise, self.alpha, self.region, transfer=transfer)
         import torch  # the torch backend: ratio and composite on its device too
@@ -265,7 +270,7 @@ def composite_video(compositor, source, lights_per_frame, sink, *, offset=0, tra
 def _write_layers(path, compositor, lights, out_u8, transfer):
     """Multi-layer EXR for Nuke/Blender: composite, object, P, matte, active region (linear, 32-bit float)."""
     obj, P = compositor.layers(lights)
-    comp = decode_u8(out_u8, transfer)
+    comp = decode_u8(out_u8, transfer) if out_u8.dtype == np.uint8 else decode_float(out_u8, transfer)
     h, w = comp.shape[:2]
     planes = [("", comp, ("R", "G", "B")), ("", compositor.alpha[..., None], ("A",)),
               ("object.", obj, ("R", "G", "B")), ("P.", P, ("R", "G", "B")),
@@ -300,7 +305,7 @@ class CompositeJob:
     active_region: str | None = None
     method: str = "auto"
     tolerance: float = AUTO_TOLERANCE
-    video_color: str = "srgb"
+    video_color: str | None = None  # the plate's transfer; None: linear for float plates, else srgb
     offset: int = 0
     device: str = "cpu"
     crf: int = 18
@@ -352,8 +357,9 @@ def composite(job: CompositeJob):
             done = frozenset()
         log.info("resuming: %d frames are written already", len(done))
     comp = Compositor(ds, bg, active=active, method=job.method, tolerance=job.tolerance, device=device)
-    sink = open_sink(job.output, ds.width, ds.height, source.fps, crf=job.crf)
-    stats = composite_video(comp, source, stage, sink, offset=job.offset, transfer=job.video_color,
+    sink = open_sink(job.output, ds.width, ds.height, source.fps, crf=job.crf, plate_format=source.pixel_format)
+    transfer = job.video_color or ("linear" if source.pixel_format in ("half", "float", "double") else "srgb")
+    stats = composite_video(comp, source, stage, sink, offset=job.offset, transfer=transfer,
                             progress=job.progress, layers_pattern=job.exr_layers, done=done)
     return stats, comp
 

@@ -25,7 +25,7 @@ import av
 import numpy as np
 
 from ..errors import InputError
-from .images import check_output, read_image, write_image
+from .images import check_output, image_size, read_image, write_image
 from .sequence import find_frames, is_pattern, parse_pattern
 
 __all__ = ["open_source", "open_sink", "VideoSource", "is_pattern", "sequence_files", "LIVE_PREFIXES",
@@ -43,6 +43,9 @@ class VideoSource:
     """Iterate over frames.  ``live``: frames arrive in real time (devices, network streams).
 
     ``numbers``: the frame numbers of an image sequence's frames, in order (None: 0, 1, ...).
+    ``pixel_format``: OpenImageIO's name of the stored samples.  ``uint8`` sources (video, 8-bit
+    images) yield uint8 frames; others (EXR, float TIFF, 16-bit PNG and TIFF, DPX) yield float32
+    frames of the stored values (normalised for integers), so a plate stays float end to end.
     """
     name: str
     width: int
@@ -53,6 +56,7 @@ class VideoSource:
     _iter: object = None
     _close: object = None
     numbers: list | None = None
+    pixel_format: str = "uint8"  # how the frames are stored: uint8 frames, else float32 frames of the stored values
 
     def __iter__(self):
         return self._iter
@@ -135,8 +139,8 @@ def sequence_files(spec) -> tuple[list, list]:
 
 def _open_sequence(spec, fps):
     numbers, files = sequence_files(spec)
-    first = read_image(files[0], raw=True)
-    h, w = first.shape[:2]
+    w, h, _, fmt = image_size(files[0], format=True)
+    eight = fmt in ("uint8", "int8")
 
     def gen():
         for p in files:
@@ -145,8 +149,14 @@ def _open_sequence(spec, fps):
                 raise InputError(p, f"frame is {img.shape[1]}x{img.shape[0]}, the first frame is {w}x{h}")
             if img.shape[2] == 1:
                 img = np.repeat(img, 3, axis=2)
-            yield np.clip(np.rint(img[:, :, :3] * 255.0), 0, 255).astype(np.uint8)
-    return VideoSource(spec, w, h, fps, len(files), False, gen(), None, numbers)
+            img = img[:, :, :3]
+            if eight:
+                yield np.clip(np.rint(img * 255.0), 0, 255).astype(np.uint8)
+            else:
+                if not np.all(np.isfinite(img)):
+                    raise InputError(p, "frame holds NaN or infinite values")
+                yield np.ascontiguousarray(img, dtype=np.float32)
+    return VideoSource(spec, w, h, fps, len(files), False, gen(), None, numbers, fmt)
 
 
 class _VideoSink:
@@ -171,6 +181,8 @@ class _VideoSink:
         self.count = 0
 
     def write(self, frame_u8, number=None):
+        if frame_u8.dtype != np.uint8:  # a float plate into an 8-bit video
+            frame_u8 = np.clip(np.rint(frame_u8 * 255.0), 0, 255).astype(np.uint8)
         f = av.VideoFrame.from_ndarray(np.ascontiguousarray(frame_u8), format="rgb24")
         f = f.reformat(format="yuv420p", dst_colorspace=1, dst_color_range=1)
         for pkt in self.stream.encode(f):
@@ -191,16 +203,32 @@ class _VideoSink:
 
 
 class _SequenceSink:
-    """Frame ``number`` into the pattern's file of that number (io/sequence.py names)."""
+    """Frame ``number`` into the pattern's file of that number (io/sequence.py names).
 
-    def __init__(self, spec):
+    The frames hold encoded values already: they are written as they are.  uint8 frames as 8-bit
+    samples; float frames in the plate's precision where the format holds it: EXR half for a half
+    plate, else float; 16-bit PNG; TIFF as the plate (float for half); JPEG 8-bit.
+    """
+
+    def __init__(self, spec, plate_format="uint8"):
         self.pattern = parse_pattern(spec)
+        self.plate_format = plate_format
         self.count = 0
 
-    def write(self, frame_u8, number):
-        # the frames hold encoded values already: written as they are, bit for bit
-        write_image(self.pattern.path(number), frame_u8.astype(np.float32) / 255.0, pixel_format="uint8",
-                    transfer="linear")
+    def _format(self, ext):
+        plate = self.plate_format
+        return {".exr": "half" if plate == "half" else "float", ".png": "uint16", ".jpg": "uint8",
+                ".jpeg": "uint8", ".hdr": "float",
+                ".tif": "float" if plate in ("half", "float", "double") else "uint16"}.get(ext, "float")
+
+    def write(self, frame, number):
+        path = self.pattern.path(number)
+        if frame.dtype == np.uint8:
+            write_image(path, frame.astype(np.float32) / 255.0, pixel_format="uint8", transfer="linear")
+        else:
+            ext = os.path.splitext(path)[1].lower()
+            write_image(path, frame, pixel_format=self._format(".tif" if ext == ".tiff" else ext),
+                        transfer="linear")
         self.count += 1
 
     def close(self, ok=True):
@@ -224,14 +252,14 @@ def check_sink(spec: str) -> None:
     check_output(path)
 
 
-def open_sink(spec: str, width, height, fps, *, crf=18):
+def open_sink(spec: str, width, height, fps, *, crf=18, plate_format="uint8"):
     """A video file (by extension) or an image sequence (io/sequence.py names), checked by :func:`check_sink`.
 
     ``sink.write(frame, number)``: a sequence writes the frame under its number; a video in order.
     """
     check_sink(spec)
     if is_pattern(str(spec)):
-        return _SequenceSink(str(spec))
+        return _SequenceSink(str(spec), plate_format)
     return _VideoSink(Path(spec), width, height, fps, crf)
 
 

@@ -1,0 +1,71 @@
+"""Float plates stay float end to end: EXR and 16-bit sequences in, the same precision out."""
+
+import numpy as np
+import OpenImageIO as oiio
+import pytest
+from conftest import SAMPLE
+
+import vidcomp as vc
+from vidcomp.cli import main
+from vidcomp.colour import eotf_sRGB
+from vidcomp.composite import composite_float
+from vidcomp.io import read_image, write_image
+from vidcomp.pipeline import Compositor
+from vidcomp.lights import load_lights_jsonl
+
+FRAMES = SAMPLE / "video" / "frames"
+LIGHTS = SAMPLE / "video" / "lights.jsonl"
+
+
+def _plate(tmp_path, ext, pixel_format, scale):
+    """The sample's first 6 frames as a linear plate numbered from 1001, brightened by ``scale``."""
+    d = tmp_path / "plate"
+    d.mkdir()
+    for i in range(6):
+        lin = eotf_sRGB(read_image(FRAMES / f"{i:04d}.png", raw=True)) * scale
+        write_image(d / f"p.{1001 + i}{ext}", lin, pixel_format=pixel_format, transfer="linear")
+    return d
+
+
+def _run(plate, ext, out, *extra):
+    return main(["composite", "--dataset", str(SAMPLE / "dataset"), "--video", str(plate / f"p.####{ext}"),
+                 "--lights", str(LIGHTS), "--method", "barycentric", "--no-progress",
+                 "-o", str(out / f"c.####{ext}"), *extra])
+
+
+def test_half_exr_plate_above_one_stays_exact_outside_and_float_inside(tmp_path):
+    plate = _plate(tmp_path, ".exr", "half", 2.0)
+    out = tmp_path / "out"
+    out.mkdir()
+    assert _run(plate, ".exr", out) == 0
+    ds = vc.load_dataset(SAMPLE / "dataset")
+    comp = Compositor(ds, vc.load_dataset(ds.background), method="barycentric")
+    lights = load_lights_jsonl(LIGHTS)
+    for i in (0, 5):
+        src = read_image(plate / f"p.{1001 + i}.exr", raw=True)
+        got = read_image(out / f"c.{1001 + i}.exr", raw=True)
+        assert oiio.ImageInput.open(str(out / f"c.{1001 + i}.exr")).spec().format == "half"
+        assert src.max() > 1.5 and got.max() > 1.5  # nothing clipped at 1
+        outside = ~comp.region
+        assert np.array_equal(got[outside], src[outside])  # the plate, bit for bit
+        obj, bg = comp.relit(lights[i])
+        want = composite_float(src, obj, bg, comp.noise, comp.alpha, comp.region, transfer="linear")
+        # inside: the float composite, to half precision (rel. 2^-11)
+        np.testing.assert_allclose(got[comp.region], want[comp.region], rtol=2 ** -10, atol=1e-6)
+
+
+@pytest.mark.parametrize("ext, fmt", [(".png", "uint16"), (".tif", "float")])
+def test_16bit_png_and_float_tiff_plates_keep_their_precision(tmp_path, ext, fmt):
+    plate = _plate(tmp_path, ext, fmt, 0.9)
+    out = tmp_path / "out"
+    out.mkdir()
+    assert _run(plate, ext, out, "--video-color", "linear") == 0
+    src = read_image(plate / f"p.1003{ext}", raw=True)
+    got = read_image(out / f"c.1003{ext}", raw=True)
+    assert oiio.ImageInput.open(str(out / f"c.1003{ext}")).spec().format == fmt
+    ds = vc.load_dataset(SAMPLE / "dataset")
+    region = Compositor(ds, vc.load_dataset(ds.background), method="barycentric").region
+    assert np.array_equal(got[~region], src[~region])
+    assert not np.array_equal(got[region], src[region])  # the object and its shadow are there
+    # more than 256 levels survive (an 8-bit path would hold at most 256 values per channel)
+    assert len(np.unique(got[..., 1])) > 256
