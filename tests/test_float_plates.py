@@ -69,3 +69,18 @@ def test_16bit_png_and_float_tiff_plates_keep_their_precision(tmp_path, ext, fmt
     assert not np.array_equal(got[region], src[region])  # the object and its shadow are there
     # more than 256 levels survive (an 8-bit path would hold at most 256 values per channel)
     assert len(np.unique(got[..., 1])) > 256
+
+
+def test_float_plate_into_ffv1_keeps_16_bits(tmp_path):
+    import av
+    plate = _plate(tmp_path, ".exr", "float", 0.9)
+    out = tmp_path / "out"
+    out.mkdir()
+    assert _run(plate, ".exr", out) == 0
+    assert main(["composite", "--dataset", str(SAMPLE / "dataset"), "--video", str(plate / "p.####.exr"),
+                 "--lights", str(LIGHTS), "--method", "barycentric", "--no-progress", "-o", str(tmp_path / "o.mkv")]) == 0
+    with av.open(str(tmp_path / "o.mkv")) as c:
+        frames = [f.to_ndarray(format="rgb48le") for f in c.decode(video=0)]
+    assert len(frames) == 6 and frames[0].dtype == np.uint16
+    want = np.clip(np.rint(read_image(out / "c.1002.exr", raw=True) * 65535), 0, 65535)
+    assert np.abs(frames[1].astype(np.int64) - want).max() <= 1  # lossless 16-bit (rounding only)

@@ -17,6 +17,7 @@ from . import __version__, pipeline
 from .backend import DEVICES
 from .colour import TRANSFER_FUNCTIONS
 from .errors import InputError
+from .io.video import CODECS
 from .relight import AUTO_TOLERANCE, METHODS
 
 __all__ = ["main"]
@@ -115,15 +116,21 @@ def _build_parser():
     c.add_argument("--live", action="store_true",
                    help="the source arrives in real time: frames are dropped when compositing is slower "
                         "(the default for devices and network streams; files, sequences and pipes are read whole)")
-    c.add_argument("--crf", type=int, default=18, help="H.264 quality for video outputs (0-51, lower is better)")
+    c.add_argument("--crf", type=int, default=18,
+                   help="quality of H.264, H.265 and VP9 outputs (0-51, lower is better; default 18)")
+    c.add_argument("--codec", choices=list(CODECS), metavar="CODEC",
+                   help="video output codec: " + "; ".join(f"{k}: {v.summary}" for k, v in CODECS.items()))
     c.add_argument("--exr-layers", metavar="PATTERN",
                    help="also write a multi-layer EXR per frame (e.g. layers/%%04d.exr): RGBA composite, "
                         "object.RGB, P.RGB, active.Y")
     c.add_argument("--resume", action="store_true",
                    help="image-sequence output: write only the frames whose files are not there yet")
     c.add_argument("--no-progress", action="store_true", help="no progress bar")
-    c.add_argument("-o", "--output", required=True, metavar="OUT", help="video file (.mp4, .mkv, .mov) or image "
-                                                                          "pattern (out/%%04d.png)")
+    c.add_argument("-o", "--output", required=True, metavar="OUT",
+                   help="video file (.mp4, .m4v, .avi: H.264; .mov: ProRes 4444; .mkv: FFV1 lossless; .webm: VP9; "
+                        "or --codec), - (a NUT stream on standard output), or an image sequence (out/%%04d.png, "
+                        "####.exr, ...: .exr, .png (16-bit for float plates), .tif, .jpg), frames numbered as the "
+                        "input's")
     c.set_defaults(func=_cmd_composite)
 
     li = sub.add_parser("lights", help="detect the light sources in a fisheye radiance map, frame by frame",
@@ -227,7 +234,7 @@ def _cmd_composite(args):
         dataset=args.dataset, video=args.video, output=args.output, lights=args.lights, probe=args.probe,
         calib=args.calib, probe_gain=args.probe_gain, probe_color=args.probe_color,
         active_region=args.active_region, method=args.method, tolerance=_speed_choice(args),
-        video_color=args.video_color, offset=args.offset, device=args.device, crf=args.crf,
+        video_color=args.video_color, offset=args.offset, device=args.device, crf=args.crf, codec=args.codec,
         exr_layers=args.exr_layers, resume=args.resume, progress=not args.no_progress and not args.quiet,
         fps=args.fps, live=True if args.live else None)
     stats, comp = pipeline.composite(job)

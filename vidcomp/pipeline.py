@@ -16,6 +16,7 @@ Each command is a job here; ``vidcomp.cli`` only parses arguments into one.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import logging
 import shutil
@@ -309,6 +310,7 @@ class CompositeJob:
     offset: int = 0
     device: str = "cpu"
     crf: int = 18
+    codec: str | None = None  # a video output's codec (io/video.py CODECS); None: the extension's
     exr_layers: str | None = None
     resume: bool = False
     progress: bool = True
@@ -318,9 +320,11 @@ class CompositeJob:
 
 def composite(job: CompositeJob):
     """Run a composite job: returns (RunStats, Compositor)."""
+    if job.progress and str(job.output) == "-":
+        job = dataclasses.replace(job, progress=False)  # standard output carries the stream
     if job.resume and not is_pattern(job.output):
         raise InputError(job.output, "--resume needs an image-sequence output (out/%04d.png)")
-    check_sink(job.output)  # before any work: the output must be writable where it can be told
+    check_sink(job.output, job.codec)  # before any work: the output must be writable where it can be told
     if job.method not in METHODS:
         raise InputError("--method", f"unknown method {job.method!r}; valid: {', '.join(METHODS)}")
     device = resolve_device(job.device)
@@ -357,7 +361,8 @@ def composite(job: CompositeJob):
             done = frozenset()
         log.info("resuming: %d frames are written already", len(done))
     comp = Compositor(ds, bg, active=active, method=job.method, tolerance=job.tolerance, device=device)
-    sink = open_sink(job.output, ds.width, ds.height, source.fps, crf=job.crf, plate_format=source.pixel_format)
+    sink = open_sink(job.output, ds.width, ds.height, source.fps, crf=job.crf, plate_format=source.pixel_format,
+                     codec=job.codec)
     transfer = job.video_color or ("linear" if source.pixel_format in ("half", "float", "double") else "srgb")
     stats = composite_video(comp, source, stage, sink, offset=job.offset, transfer=transfer,
                             progress=job.progress, layers_pattern=job.exr_layers, done=done)

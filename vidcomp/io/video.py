@@ -28,8 +28,8 @@ from ..errors import InputError
 from .images import check_output, image_size, read_image, write_image
 from .sequence import find_frames, is_pattern, parse_pattern
 
-__all__ = ["open_source", "open_sink", "VideoSource", "is_pattern", "sequence_files", "LIVE_PREFIXES",
-           "SEQUENCE_FPS"]
+__all__ = ["open_source", "open_sink", "check_sink", "VideoSource", "is_pattern", "sequence_files", "LIVE_PREFIXES",
+           "SEQUENCE_FPS", "CODECS", "Codec", "choose_codec"]
 
 # Network sources arrive in real time; a pipe (``-``, ``pipe:``) carries a file and is read whole.
 LIVE_PREFIXES = ("rtsp://", "rtmp://", "udp://", "tcp://", "http://", "https://", "srt://")
@@ -159,32 +159,113 @@ def _open_sequence(spec, fps):
     return VideoSource(spec, w, h, fps, len(files), False, gen(), None, numbers, fmt)
 
 
-class _VideoSink:
-    """H.264 (libx264, yuv420p, BT.709 tagged) into a temporary file renamed on close."""
+@dataclass(frozen=True)
+class Codec:
+    """A video encoding: FFmpeg encoder, pixel format, options, and whether it takes 16-bit RGB input."""
+    name: str
+    encoder: str
+    pix_fmt: str
+    options: tuple = ()
+    rgb: bool = False        # an RGB pixel format (no YUV matrix)
+    deep: bool = False       # more than 8 bits a sample: float plates go in as 16-bit RGB
+    crf: bool = False        # takes --crf
+    summary: str = ""
 
-    def __init__(self, path: Path, width, height, fps, crf):
-        self.path = path
-        self.tmp = path.with_name(f".{path.stem}.part{path.suffix}")
-        self.container = av.open(str(self.tmp), "w")
-        codec = "libx264" if "libx264" in av.codecs_available else "mpeg4"
-        self.stream = self.container.add_stream(codec, rate=fps)
+
+# --codec names; the first extension of each is where it is the default
+CODECS = {
+    "h264": Codec("h264", "libx264", "yuv420p", (("preset", "veryfast"),), crf=True,
+                  summary="H.264 4:2:0 8-bit, for delivery (default for .mp4, .m4v, .avi)"),
+    "h264-444": Codec("h264-444", "libx264", "yuv444p", (("preset", "veryfast"),), crf=True,
+                      summary="H.264 4:4:4 8-bit (full chroma)"),
+    "h265": Codec("h265", "libx265", "yuv420p10le", (("preset", "fast"), ("x265-params", "log-level=error")),
+                  deep=True, crf=True, summary="H.265 4:2:0 10-bit"),
+    "prores": Codec("prores", "prores_ks", "yuv444p10le", (("profile", "4"), ("vendor", "apl0")), deep=True,
+                    summary="ProRes 4444, 10-bit 4:4:4 (default for .mov)"),
+    "ffv1": Codec("ffv1", "ffv1", "bgr0", (("level", "3"),), rgb=True,
+                  summary="FFV1, lossless RGB (16-bit for float plates; default for .mkv)"),
+    "dnxhr": Codec("dnxhr", "dnxhd", "yuv444p10le", (("profile", "dnxhr_444"),), deep=True,
+                   summary="DNxHR 444, 10-bit"),
+    "vp9": Codec("vp9", "libvpx-vp9", "yuv420p", (("deadline", "good"), ("cpu-used", "4")), crf=True,
+                 summary="VP9 4:2:0 8-bit (default for .webm)"),
+    "raw": Codec("raw", "rawvideo", "rgb24", (), rgb=True, summary="uncompressed RGB (default for -o -, NUT)"),
+}
+DEFAULT_CODEC = {".mp4": "h264", ".m4v": "h264", ".avi": "h264", ".mov": "prores", ".mkv": "ffv1",
+                 ".webm": "vp9", "-": "raw"}
+# the codecs each container holds
+_CONTAINS = {".mp4": {"h264", "h264-444", "h265"}, ".m4v": {"h264", "h264-444", "h265"},
+             ".avi": {"h264", "h264-444", "ffv1"}, ".mov": {"prores", "dnxhr", "h264", "h264-444", "h265"},
+             ".mkv": set(CODECS) - {"raw"}, ".webm": {"vp9"}, "-": set(CODECS) - {"vp9"}}
+# DNxHR's smallest frame (FFmpeg's dnxhd encoder refuses smaller)
+DNXHR_MIN = (256, 120)
+
+
+def choose_codec(spec, codec=None) -> Codec:
+    """The codec for an output: ``codec`` (a :data:`CODECS` name) or the extension's default."""
+    ext = "-" if str(spec) == "-" else Path(spec).suffix.lower()
+    name = codec or DEFAULT_CODEC.get(ext)
+    if name not in CODECS:
+        raise InputError("--codec", f"unknown codec {codec!r}; valid: {', '.join(CODECS)}")
+    if name not in _CONTAINS[ext]:
+        raise InputError(spec, f"a {ext} file cannot hold {name}; it holds {', '.join(sorted(_CONTAINS[ext]))}")
+    if CODECS[name].encoder not in av.codecs_available:
+        raise InputError("--codec", f"this FFmpeg has no {CODECS[name].encoder} encoder")
+    return CODECS[name]
+
+
+class _VideoSink:
+    """A video file through PyAV, into a temporary file renamed on close; ``-``: a NUT stream on standard output.
+
+    8-bit frames go in as RGB 8-bit; float frames (plates) as 16-bit RGB into codecs of more than
+    8 bits, else rounded to 8 bits.  YUV outputs are converted and tagged BT.709 (sRGB transfer);
+    RGB codecs are tagged RGB.
+    """
+
+    def __init__(self, spec, width, height, fps, crf, codec: Codec, plate_format="uint8"):
+        if codec.name == "dnxhr" and (width < DNXHR_MIN[0] or height < DNXHR_MIN[1]):
+            raise InputError(spec, f"DNxHR needs frames of at least {DNXHR_MIN[0]}x{DNXHR_MIN[1]}; these are "
+                                   f"{width}x{height}")
+        self.to_stdout = str(spec) == "-"
+        self.path = Path(spec)
+        self.codec = codec
+        # float plates go in as 16-bit RGB where the codec holds more than 8 bits (FFV1: 16-bit RGB)
+        self.deep = plate_format not in ("uint8", "int8") and (codec.deep or codec.name == "ffv1")
+        if self.to_stdout:
+            self.tmp = None
+            self.container = av.open("pipe:1", "w", format="nut")
+        else:
+            self.tmp = self.path.with_name(f".{self.path.stem}.part{self.path.suffix}")
+            self.container = av.open(str(self.tmp), "w")
+        self.stream = self.container.add_stream(codec.encoder, rate=fps)
         self.stream.width, self.stream.height = width, height
-        self.stream.pix_fmt = "yuv420p"
-        if codec == "libx264":
-            self.stream.options = {"crf": str(crf), "preset": "veryfast"}
+        self.stream.pix_fmt = "gbrp16le" if self.deep and codec.name == "ffv1" else codec.pix_fmt
+        opts = dict(codec.options)
+        if codec.crf:
+            opts["crf"] = str(crf)
+        self.stream.options = opts
         cc = self.stream.codec_context
-        for attr, val in (("colorspace", 1), ("color_range", 1), ("color_primaries", 1), ("color_trc", 13)):
+        tags = (("colorspace", 0), ("color_primaries", 1), ("color_trc", 13)) if codec.rgb else \
+            (("colorspace", 1), ("color_range", 1), ("color_primaries", 1), ("color_trc", 13))
+        for attr, val in tags:
             try:
                 setattr(cc, attr, val)
             except (AttributeError, TypeError, ValueError):
                 pass
         self.count = 0
 
-    def write(self, frame_u8, number=None):
-        if frame_u8.dtype != np.uint8:  # a float plate into an 8-bit video
-            frame_u8 = np.clip(np.rint(frame_u8 * 255.0), 0, 255).astype(np.uint8)
-        f = av.VideoFrame.from_ndarray(np.ascontiguousarray(frame_u8), format="rgb24")
-        f = f.reformat(format="yuv420p", dst_colorspace=1, dst_color_range=1)
+    def write(self, frame, number=None):
+        if self.deep and frame.dtype != np.uint8:
+            data = np.clip(np.rint(frame * 65535.0), 0, 65535).astype(np.uint16)
+            f = av.VideoFrame.from_ndarray(np.ascontiguousarray(data), format="rgb48le")
+        else:
+            if frame.dtype != np.uint8:  # a float plate into an 8-bit codec
+                frame = np.clip(np.rint(frame * 255.0), 0, 255).astype(np.uint8)
+            f = av.VideoFrame.from_ndarray(np.ascontiguousarray(frame), format="rgb24")
+        pix = self.stream.pix_fmt
+        if self.codec.rgb:
+            f = f.reformat(format=pix)
+        else:
+            f = f.reformat(format=pix, dst_colorspace=1, dst_color_range=1)
         for pkt in self.stream.encode(f):
             self.container.mux(pkt)
         self.count += 1
@@ -196,6 +277,8 @@ class _VideoSink:
                     self.container.mux(pkt)
         finally:
             self.container.close()
+        if self.tmp is None:
+            return
         if ok and self.count:
             os.replace(self.tmp, self.path)
         else:
@@ -235,32 +318,40 @@ class _SequenceSink:
         pass
 
 
-def check_sink(spec: str) -> None:
-    """Refuse an output a sink could not write, before any work is done: an unknown format, a missing
-    directory, a path that is a directory."""
+def check_sink(spec: str, codec: str | None = None) -> None:
+    """Refuse an output a sink could not write, before any work is done: an unknown format or codec, a
+    missing directory, a path that is a directory."""
     spec = str(spec)
     if is_pattern(spec):
+        if codec is not None:
+            raise InputError("--codec", "an image sequence's format is its extension; --codec is for videos")
         parse_pattern(spec)  # a bad token is refused here
         d = os.path.dirname(spec) or "."
         if not os.path.isdir(d):
             raise InputError(spec, f"output directory {d} does not exist")
         return
+    if spec == "-":
+        choose_codec(spec, codec)
+        return
     path = Path(spec)
     if path.suffix.lower() not in _VIDEO_EXT:
         raise InputError(spec, f"unknown video format {path.suffix or '(none)'}; valid: "
-                               f"{', '.join(sorted(_VIDEO_EXT))} or an image pattern like out/%04d.png")
+                               f"{', '.join(sorted(_VIDEO_EXT))}, - (a stream) or an image pattern like "
+                               "out/%04d.png")
+    choose_codec(spec, codec)
     check_output(path)
 
 
-def open_sink(spec: str, width, height, fps, *, crf=18, plate_format="uint8"):
-    """A video file (by extension) or an image sequence (io/sequence.py names), checked by :func:`check_sink`.
+def open_sink(spec: str, width, height, fps, *, crf=18, plate_format="uint8", codec=None):
+    """A video file (by extension, or ``codec``), ``-`` (NUT on standard output) or an image sequence
+    (io/sequence.py names), checked by :func:`check_sink`.
 
     ``sink.write(frame, number)``: a sequence writes the frame under its number; a video in order.
     """
-    check_sink(spec)
+    check_sink(spec, codec)
     if is_pattern(str(spec)):
         return _SequenceSink(str(spec), plate_format)
-    return _VideoSink(Path(spec), width, height, fps, crf)
+    return _VideoSink(spec, width, height, fps, crf, choose_codec(spec, codec), plate_format)
 
 
 class Prefetcher:
