@@ -99,7 +99,7 @@ def test_cli_video_and_sequence_outputs(tmp_path):
     assert len(list(seq.glob("0*.png"))) == 24
     import OpenImageIO as oiio
     spec = oiio.ImageInput.open(layers % 3).spec()
-    assert {"R", "A", "object.R", "P.G", "active.Y"} <= set(spec.channelnames)
+    assert {"R", "A", "object.R", "object.A", "shadow.G", "plate.B", "active.Y"} <= set(spec.channelnames)
     # --resume continues after the last frame written
     for k in range(10, 24):
         Path(pattern % k).unlink()

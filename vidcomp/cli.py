@@ -121,8 +121,9 @@ def _build_parser():
     c.add_argument("--codec", choices=list(CODECS), metavar="CODEC",
                    help="video output codec: " + "; ".join(f"{k}: {v.summary}" for k, v in CODECS.items()))
     c.add_argument("--exr-layers", metavar="PATTERN",
-                   help="also write a multi-layer EXR per frame (e.g. layers/%%04d.exr): RGBA composite, "
-                        "object.RGB, P.RGB, active.Y")
+                   help="also write a multi-layer EXR per frame (e.g. layers/%%04d.exr; linear float, Rec.709): "
+                        "RGBA the composite, object.RGBA the relit object premultiplied, shadow.RGB the ratio P, "
+                        "plate.RGB the input, active.Y; composite = object + (1 - object.A) * plate * shadow")
     c.add_argument("--resume", action="store_true",
                    help="image-sequence output: write only the frames whose files are not there yet")
     c.add_argument("--no-progress", action="store_true", help="no progress bar")

@@ -243,7 +243,7 @@ def composite_video(compositor, source, lights_per_frame, sink, *, offset=0, tra
             out = compositor.frame(frame, lights, transfer=transfer)
             sink.write(out, number)
             if layers_pattern:
-                _write_layers(parse_pattern(layers_pattern).path(number), compositor, lights, out, transfer)
+                _write_layers(parse_pattern(layers_pattern).path(number), compositor, lights, frame, out, transfer)
             stats.frames += 1
             if bar is not None:
                 bar.update(1)
@@ -268,13 +268,34 @@ def composite_video(compositor, source, lights_per_frame, sink, *, offset=0, tra
     return stats
 
 
-def _write_layers(path, compositor, lights, out_u8, transfer):
-    """Multi-layer EXR for Nuke/Blender: composite, object, P, matte, active region (linear, 32-bit float)."""
+# Rec.709 / sRGB primaries and D65 white, as OpenEXR's chromaticities attribute holds them
+REC709_CHROMATICITIES = (0.64, 0.33, 0.30, 0.60, 0.15, 0.06, 0.3127, 0.3290)
+
+
+def _write_layers(path, compositor, lights, frame, out, transfer):
+    """Multi-layer EXR for Nuke and Blender (linear, 32-bit float, Rec.709 chromaticities).
+
+    ======================  =================================================================
+    ``R G B A``             the composite, opaque (A = 1): the frame as delivered
+    ``object.R G B A``      the relit object premultiplied by its matte, and the matte
+    ``shadow.R G B``        the shadow ratio P the plate is multiplied by (1 outside the region)
+    ``plate.R G B``         the input frame, linear
+    ``active.Y``            the active region (where the object may change the scene)
+    ======================  =================================================================
+
+    The composite is ``object + (1 - object.A) * plate * shadow``: an "over" of the object onto
+    the plate multiplied by the shadow (docs/compositing.md shows it in Nuke and Blender).
+    """
     obj, P = compositor.layers(lights)
-    comp = decode_u8(out_u8, transfer) if out_u8.dtype == np.uint8 else decode_float(out_u8, transfer)
+    decode = decode_u8 if frame.dtype == np.uint8 else decode_float
+    comp, plate = decode(out, transfer), decode(frame, transfer)
+    alpha = compositor.alpha[..., None]
+    shadow = np.where(compositor.region[..., None], P, np.float32(1.0))
     h, w = comp.shape[:2]
-    planes = [("", comp, ("R", "G", "B")), ("", compositor.alpha[..., None], ("A",)),
-              ("object.", obj, ("R", "G", "B")), ("P.", P, ("R", "G", "B")),
+    one = np.ones((h, w, 1), np.float32)
+    planes = [("", comp, ("R", "G", "B")), ("", one, ("A",)),
+              ("object.", obj * alpha, ("R", "G", "B")), ("object.", alpha, ("A",)),
+              ("shadow.", shadow, ("R", "G", "B")), ("plate.", plate, ("R", "G", "B")),
               ("active.", compositor.active[..., None].astype(np.float32), ("Y",))]
     names, data = [], []
     for prefix, arr, chans in planes:
@@ -285,6 +306,7 @@ def _write_layers(path, compositor, lights, out_u8, transfer):
     spec.channelnames = tuple(names)
     spec.alpha_channel = 3
     spec.attribute("compression", "zip")
+    spec.attribute("chromaticities", oiio.TypeDesc("float[8]"), REC709_CHROMATICITIES)
     with atomic_path(path) as tmp:
         o = oiio.ImageOutput.create(str(tmp))
         if not (o and o.open(str(tmp), spec) and o.write_image(pix)):
