@@ -21,7 +21,7 @@ from numba.core.caching import (
     UserWideCacheLocator,
 )
 
-__all__ = ["make_jit", "KERNELS", "COMPOSITING"]
+__all__ = ["make_jit", "KERNELS", "COMPOSITING", "cache_is_cold"]
 
 _ROOT = Path(__file__).resolve().parent
 
@@ -83,3 +83,16 @@ def make_jit(*patterns):
 # the compiled groups: the relighting kernels, and the shadow ratio with the fused composite
 KERNELS = make_jit("relight/kernels/*.py")
 COMPOSITING = make_jit("shadow.py", "composite.py")
+
+
+def cache_is_cold(*dispatchers) -> bool:
+    """True when a compiled function's on-disk cache holds nothing for the current sources (a first run,
+    or the first after an edit or an upgrade): its first call compiles.  False when unknown."""
+    for disp in dispatchers:
+        cache = getattr(disp, "_cache", None)
+        try:
+            if cache is not None and not cache._cache_file._load_index():  # numba's own index, stamp-checked
+                return True
+        except Exception:  # noqa: BLE001 - numba's internals: unknown means "not cold"
+            continue
+    return False

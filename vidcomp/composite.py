@@ -21,7 +21,7 @@ from .colour import SRGB8, eotf_inverse_sRGB, eotf_sRGB
 from .shadow import P_MAX, ratio_constant, regularised_ratio
 
 __all__ = ["feather", "composite_frame", "composite_fused", "composite_float", "encode_u8", "decode_u8",
-           "decode_float", "ENCODE_TABLES"]
+           "decode_float", "ENCODE_TABLES", "COMPILED"]
 
 FEATHER_SIGMA = 0.8  # pixels: the mask edge becomes a ~2-pixel ramp, below any visible seam
 
@@ -198,3 +198,7 @@ def composite_float(frame, obj, bg, noise, alpha, region, *, transfer="linear", 
                  np.ascontiguousarray(bg, np.float32), np.ascontiguousarray(alpha, np.float32),
                  np.ascontiguousarray(region), k2, np.float32(P_MAX), transfer == "srgb", out)
     return out
+
+
+# the compiled functions of this module (their cache tells a first run: vidcomp._jit.cache_is_cold)
+COMPILED = (_fused, _fused_float)

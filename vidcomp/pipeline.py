@@ -31,6 +31,8 @@ import OpenImageIO as oiio
 from tqdm import tqdm
 
 from .backend import make_relighter, resolve_device
+from ._jit import cache_is_cold
+from .composite import COMPILED as COMPOSITING_COMPILED
 from .composite import composite_float, composite_fused, decode_float, decode_u8, feather
 from .dataset import decode_stack, load_dataset, match_background, pack_compressed, pack_dataset
 from .dataset.importer import import_capture
@@ -42,6 +44,7 @@ from .lights import DirectionalLight, PointLight, load_lights, load_lights_jsonl
 from .probe import ProbeStage, load_lens, save_lens
 from .probe.calibrate import calibrate, match_rotation
 from .relight import AUTO_TOLERANCE, METHODS
+from .relight.kernels import SUPERPOSE_COMPILED
 from .relight.rbf import rbf_model
 from .relight.validate import method_errors
 from .shadow import active_region, estimate_noise, shadow_ratio
@@ -246,6 +249,8 @@ def composite_video(compositor, source, lights_per_frame, sink, *, offset=0, tra
                 _write_layers(parse_pattern(layers_pattern).path(number), compositor, lights, frame, out, transfer)
             stats.frames += 1
             if bar is not None:
+                if stats.frames == 1:  # the first frame may have compiled: its time says nothing of the rest
+                    bar.reset(total=bar.total)
                 bar.update(1)
         else:
             if seen == 0:  # nothing to composite: an error, not an empty success
@@ -382,6 +387,9 @@ def composite(job: CompositeJob):
         except InputError:  # nothing written yet
             done = frozenset()
         log.info("resuming: %d frames are written already", len(done))
+    if cache_is_cold(COMPOSITING_COMPILED[0], SUPERPOSE_COMPILED[0]):
+        log.info("compiling the relighting and compositing kernels for this machine: the first frame takes a "
+                 "minute or two, once (later runs load them from numba's cache)")
     comp = Compositor(ds, bg, active=active, method=job.method, tolerance=job.tolerance, device=device)
     sink = open_sink(job.output, ds.width, ds.height, source.fps, crf=job.crf, plate_format=source.pixel_format,
                      codec=job.codec)

@@ -32,9 +32,10 @@ from ._rows import BAND_BYTES, depth_relight
 from ._sphere import cell_candidates, cell_index_many, locate_many
 from ._store import F16_TABLE, HARDWARE_F16, store
 from ._superpose import superpose, superpose_sub
+from ._superpose import COMPILED as SUPERPOSE_COMPILED
 from ._types import Boundary, Geometry, LightSet, Store
 
-__all__ = ["superpose", "superpose_sub", "depth_relight", "depth_weights", "flag_counts", "ray_planes",
+__all__ = ["SUPERPOSE_COMPILED", "superpose", "superpose_sub", "depth_relight", "depth_weights", "flag_counts", "ray_planes",
            "locate_many", "cell_candidates", "cell_index_many", "store", "package_stamp",
            "Geometry", "Boundary", "LightSet", "Store", "OUTSIDE", "NO_DEPTH", "CLAMPED", "MISSED",
            "F16_TABLE", "HARDWARE_F16", "BAND_BYTES"]

@@ -91,3 +91,7 @@ def superpose(stack, idx, coef, out=None):
     arr, table, _ = store(stack, flat=False)
     _superpose(arr, table, idx, ctile, out)
     return out
+
+
+# the compiled functions of this module (their cache tells a first run: vidcomp._jit.cache_is_cold)
+COMPILED = (_superpose, _superpose_sub)
