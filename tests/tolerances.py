@@ -248,8 +248,11 @@ PROBE_COMPOSITE_LEVELS = 1.0
 # the shipped probe video: measured 1.0 gray level (mean over all pixels and frames): the clipped key
 # light's glow fit is 3-15% low
 PROBE_SAMPLE_LEVELS = 3.0
-# the tracker's smoothing must cut the jitter (about 0.1 degree) of a still light by at least 30%
-TRACK_SMOOTHING = 0.7
+# A light hidden for one frame is held at its constant-velocity prediction: for a light moving 1.4
+# degrees a frame on a straight line, the prediction is off by the path's curvature on the sphere and the
+# velocity's estimate from two detections (each ~0.01 degree): well under the 1.4 degrees a hold at the
+# last position would be off.
+TRACK_HOLD_DEG = 0.3
 # fisheye / omnidir project then unproject, 0..94 degrees: float64 round trip of the polynomial's
 # inverse (solved iteratively by OpenCV to ~1e-8 rad)
 LENS_ROUND_TRIP_DEG = 1e-6
@@ -277,3 +280,9 @@ RBF_REAL_GAIN = 1.4
 # 0.00212 against 0.00232 (a Lambertian sphere's clipped tops are only just above the clip level; on
 # the ball, 2.29 against 2.52 levels): leaving them out must not be worse.
 RBF_CLIPPED_GAIN = 1.0
+
+# The independently rendered probes (../shared/data/probes; bench/probes.md).  Per frame, from the PNG
+# frames: moving_fisheye 0.009 mean / 0.035 max degrees, pairs_omnidir 0.042 / 0.073; tracked the same
+# (directions are each frame's own).  Bounds: twice the measured mean, 0.1 degree for the max.
+PROBE_INDEPENDENT_MEAN_DEG = {"moving_fisheye": 0.02, "pairs_omnidir": 0.085}
+PROBE_INDEPENDENT_MAX_DEG = 0.1

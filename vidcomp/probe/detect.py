@@ -167,24 +167,41 @@ class LightDetector:
             ring &= inside[ys:ye, xs:xe]
             bgv = float(np.median(lum[ys:ye, xs:xe][ring])) if ring.any() else med
             diameter_deg = 2 * math.sqrt(area / math.pi) * m["deg_per_px"]
-            sat = clipped is not None and bool(np.any(clipped[ys:ye, xs:xe][comp]))
-            if diameter_deg > self.extended_deg and not sat:
+            core = comp & clipped[ys:ye, xs:xe] if clipped is not None else np.zeros_like(comp)
+            sat = bool(core.any())
+            sm = np.where(comp, smooth[ys:ye, xs:xe], 0).astype(np.float32)
+            # extended: wide, and as wide at half its peak.  The glows of point lights (a close pair, a
+            # bright light's glare) can make a wide component; their tops stay narrow, a window's does not
+            top = (sm >= 0.5 * float(sm.max())) | core
+            top_deg = 2 * math.sqrt(top.sum() / math.pi) * m["deg_per_px"]
+            if diameter_deg > self.extended_deg and top_deg > self.extended_deg:
                 out.extend(self._extended(frame, lum, comp, (ys, xs), bgv, m))
                 continue
-            sm = np.where(comp, smooth[ys:ye, xs:xe], 0).astype(np.float32)
-            r = max(1, sep_px // 2)
-            dil = cv2.dilate(sm, cv2.getStructuringElement(cv2.MORPH_RECT, (2 * r + 1, 2 * r + 1)))
-            cand = np.argwhere((sm >= dil) & (sm > thr))
-            peaks = _distinct_peaks(sm, cand) if len(cand) > 1 else cand
-            if len(peaks) > 1 and not sat:
+            if sat:  # clipped lights: one peak per clipped core (their glows may merge, their cores do not)
+                peaks = _core_peaks(core, sm, sep_px)
+            else:
+                r = max(1, sep_px // 2)
+                dil = cv2.dilate(sm, cv2.getStructuringElement(cv2.MORPH_RECT, (2 * r + 1, 2 * r + 1)))
+                cand = np.argwhere((sm >= dil) & (sm > thr))
+                peaks = _distinct_peaks(sm, cand) if len(cand) > 1 else cand
+            if len(peaks) > 1:
                 markers = np.zeros(comp.shape, np.int32)
                 for k, (py, px) in enumerate(peaks, 1):
                     markers[py, px] = k
                 parts = watershed(-sm, markers, mask=comp)
-                regions = [parts == k for k in range(1, len(peaks) + 1)]
+                # each light's centroid from a disk about its peak, half way to the nearest other: the
+                # watershed region also holds the other light's glow, which would pull the centroid over
+                gy, gx = np.mgrid[0:comp.shape[0], 0:comp.shape[1]]
+                regions = []
+                for k, (py, px) in enumerate(peaks, 1):
+                    near = min(math.hypot(py - qy, px - qx) for j, (qy, qx) in enumerate(peaks, 1) if j != k)
+                    disk = (gy - py) ** 2 + (gx - px) ** 2 <= (0.5 * near) ** 2
+                    regions.append((parts == k) & disk)
             else:
                 regions = [comp]
             for reg in regions:
+                if _single_pixel(lum[ys:ye, xs:xe], reg, bgv):
+                    continue  # a hot or stuck pixel: no light reaches one pixel alone through the optics
                 det = self._measure(frame, lum, reg, (ys, xs), bgv, m,
                                     None if clipped is None else clipped[ys:ye, xs:xe])
                 if det is not None:
@@ -248,6 +265,41 @@ class LightDetector:
                     det.extended = True
                     out.append(det)
         return out
+
+
+# A region whose excess over the background sits in at most this many pixels at a quarter of its peak or
+# more is a hot or stuck pixel: a light's image is spread by the lens (a core of a pixel or more in sigma
+# puts over 5 pixels above a quarter of the peak).
+HOT_PIXELS_MAX = 2
+
+
+def _single_pixel(lum, reg, bgv) -> bool:
+    """The region's light is in one or two pixels: a hot pixel, not a light."""
+    excess = np.maximum(lum[reg] - bgv, 0.0)
+    top = float(excess.max()) if excess.size else 0.0
+    return top <= 0 or int(np.count_nonzero(excess >= 0.25 * top)) <= HOT_PIXELS_MAX
+
+
+def _core_peaks(core, sm, sep_px):
+    """One peak per clipped core of a saturated component.
+
+    A core is a separate light when it lies at least 1.5 ``sep_px`` from every larger kept core and
+    holds a tenth of the largest core's pixels (compression breaks a moving light's core into a large
+    piece and specks beside it: those are the same light).
+    """
+    n, lab, stats, cents = cv2.connectedComponentsWithStats(core.astype(np.uint8), connectivity=8)
+    if n <= 2:
+        return np.argwhere(sm == sm.max())[:1]
+    order = sorted(range(1, n), key=lambda k: -stats[k, cv2.CC_STAT_AREA])
+    largest = stats[order[0], cv2.CC_STAT_AREA]
+    kept = []
+    for k in order:
+        c = cents[k]
+        if stats[k, cv2.CC_STAT_AREA] < max(2, 0.1 * largest):
+            continue
+        if all(math.hypot(c[0] - q[0], c[1] - q[1]) >= 1.5 * sep_px for q in kept):
+            kept.append(c)
+    return np.array([[int(round(c[1])), int(round(c[0]))] for c in kept]).reshape(-1, 2)
 
 
 def _distinct_peaks(img, peaks, dip=0.8):

@@ -1,18 +1,22 @@
-"""Temporal stability of detected lights: identities, jitter smoothing without lag, no popping.
+"""Temporal stability of detected lights: identities, steady intensities, no popping, no lag.
 
 * Identities: detections are matched to each track's constant-velocity
   prediction by angle (Hungarian assignment gated at ``gate_deg``, then a
   second pass at ``4 x gate_deg`` for what is left, so a fast light keeps its
   identity instead of leaving a held ghost behind); unmatched detections
   start new tracks.
-* Smoothing: a One Euro filter (Casiez et al., CHI 2012) per track on the
-  direction and the intensity: a low cut-off while a light stands still
-  (jitter is averaged away), rising with its angular speed (real motion is
-  followed without lag).
-* No popping: a track that finds no detection is held at its last estimate
-  for up to ``hold_frames`` frames (a light hidden for a frame does not
-  vanish from the composite), then dropped; a new light is reported from its
-  first frame.
+* Directions are each frame's own.  A frame's direction error is a few
+  hundredths of a degree (bench/probes.md), far below what a filter could
+  remove, while any filter lags a moving light (a One Euro filter lagged a
+  light moving 5 degrees a frame by 1.2 degrees on average): so there is none.
+* Intensities: a One Euro filter (Casiez et al., CHI 2012) per track, a low
+  cut-off while the light stands still (flicker is averaged away), rising with
+  its angular speed.
+* No popping: an established point light (seen in ``established`` frames) that finds
+  no detection is held for up to ``hold_frames`` frames at its constant-velocity
+  prediction (a light hidden for a frame does not vanish from the composite,
+  nor stop where it was), then dropped; a new light is reported from its first
+  frame.
 """
 
 from __future__ import annotations
@@ -41,10 +45,11 @@ class _Track:
     missed: int = 0
     raw: np.ndarray = None
     velocity: np.ndarray = None
+    seen: int = 1
 
-    def predicted(self):
+    def predicted(self, frames: int = 1):
         raw = self.direction if self.raw is None else self.raw
-        p = raw + (0.0 if self.velocity is None else self.velocity)
+        p = raw + (0.0 if self.velocity is None else frames * self.velocity)
         return p / np.linalg.norm(p)
 
 
@@ -53,7 +58,8 @@ class LightTracker:
     """Tracks lights over frames.  ``fps``: frame rate; cut-offs in Hz, ``beta`` in s/rad."""
     fps: float = 30.0
     gate_deg: float = 6.0
-    hold_frames: int = 3
+    hold_frames: int = 1
+    established: int = 3
     min_cutoff: float = 1.5
     beta: float = 4.0
     d_cutoff: float = 1.0
@@ -87,9 +93,9 @@ class LightTracker:
                 raw_speed = math.acos(min(1.0, float(t.direction @ det.direction))) / dt
                 t.speed += _alpha(self.d_cutoff, dt) * (raw_speed - t.speed)
                 a = _alpha(self.min_cutoff + self.beta * t.speed, dt)
-                d = t.direction + a * (det.direction - t.direction)
-                t.direction = d / np.linalg.norm(d)
+                t.direction = det.direction.copy()
                 t.intensity = t.intensity + a * (det.intensity - t.intensity)
+                t.seen += 1
                 if t.raw is not None:
                     v = det.direction - t.raw
                     t.velocity = v if t.velocity is None else t.velocity + 0.5 * (v - t.velocity)
@@ -105,7 +111,8 @@ class LightTracker:
         for t in self.tracks:
             if t.ident not in updated:
                 t.missed += 1
-            if t.missed <= self.hold_frames:
+                t.direction = t.predicted(t.missed)
+            if t.missed == 0 or (t.missed <= self.hold_frames and t.seen >= self.established and not t.det.extended):
                 keep.append(t)
         self.tracks = keep
         for t in self.tracks:
