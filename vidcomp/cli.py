@@ -55,8 +55,9 @@ def _probe_options(p):
     """--probe-color and --probe-gain: shared by lights and composite."""
     p.add_argument("--probe-color", default="srgb", choices=TRANSFER_FUNCTIONS[::-1],
                    help="transfer function of 8-bit probe frames (float images are linear)")
-    p.add_argument("--probe-gain", type=float, default=1.0, metavar="G",
-                   help="scale detected intensities into dataset-light units")
+    p.add_argument("--probe-gain", type=float, default=None, metavar="G",
+                   help="scale detected intensities into dataset-light units (default: the lens file's 'gain', "
+                        "written by 'vidcomp calibrate-gain'; compositing refuses a probe with neither)")
 
 
 def _build_parser():
@@ -103,6 +104,9 @@ def _build_parser():
     src.add_argument("--probe", metavar="PROBE", help="fisheye radiance-map video (needs --calib)")
     c.add_argument("--calib", metavar="LENS.yaml", help="lens calibration of the probe")
     _probe_options(c)
+    c.add_argument("--light-distance", metavar="METRES|inf",
+                   help="probe lights' distance from the object (default: on the dataset's light surface; inf: "
+                        "directional)")
     c.add_argument("--active-region", metavar="MASK", help="image: nonzero where the object may change the scene "
                                                            "(default: computed from the two datasets)")
     _method_options(c, device_help="cpu: numpy/numba (default); cuda: torch on the GPU, datasets resident there "
@@ -172,6 +176,17 @@ def _build_parser():
     co.add_argument("-o", "--output", metavar="OUT.yaml", help="default: update LENS.yaml in place")
     co.set_defaults(func=_cmd_orientation)
 
+    cg = sub.add_parser("calibrate-gain", help="store the probe gain in a lens file from a light of known intensity",
+                        description="Detect the brightest light in the first frame of PROBE, a probe view of one "
+                                    "light of known intensity (in dataset-light units as it lights the object: a "
+                                    "dataset light seen from the object's place is 1), and store gain = intensity / "
+                                    "detected intensity in the lens file. Compositing with --probe uses it.")
+    cg.add_argument("calib", metavar="LENS.yaml")
+    cg.add_argument("--probe", required=True, metavar="PROBE", help="probe image, sequence or video")
+    cg.add_argument("--intensity", type=float, default=1.0, help="the light's intensity (default 1)")
+    cg.add_argument("-o", "--output", metavar="OUT.yaml", help="default: update LENS.yaml in place")
+    cg.set_defaults(func=_cmd_calibrate_gain)
+
     d = sub.add_parser("demo", help="composite the shipped sample (samples/statue) into demo.mp4",
                        description="vidcomp composite on the shipped sample scene, with no other arguments.")
     d.add_argument("-o", "--output", default="demo.mp4", metavar="OUT", help="default demo.mp4")
@@ -234,6 +249,7 @@ def _cmd_composite(args):
     job = pipeline.CompositeJob(
         dataset=args.dataset, video=args.video, output=args.output, lights=args.lights, probe=args.probe,
         calib=args.calib, probe_gain=args.probe_gain, probe_color=args.probe_color,
+        light_distance=_light_distance(args.light_distance),
         active_region=args.active_region, method=args.method, tolerance=_speed_choice(args),
         video_color=args.video_color, offset=args.offset, device=args.device, crf=args.crf, codec=args.codec,
         exr_layers=args.exr_layers, resume=args.resume, progress=not args.no_progress and not args.quiet,
@@ -248,6 +264,24 @@ def _cmd_composite(args):
     if stats.interrupted:
         log.warning("interrupted: %s holds the %d frames done", args.output, stats.frames)
         return 130
+    return 0
+
+
+def _light_distance(text):
+    """--light-distance: None (the light surface), a positive number of metres, or inf."""
+    if text is None:
+        return None
+    try:
+        d = float(text)
+    except ValueError:
+        d = float("nan")
+    if not d > 0 or d != d:
+        raise InputError("--light-distance", f"must be a positive number of metres or inf, got {text!r}")
+    return d
+
+
+def _cmd_calibrate_gain(args):
+    pipeline.calibrate_gain(args.calib, args.probe, intensity=args.intensity, output=args.output)
     return 0
 
 

@@ -19,6 +19,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import logging
+import math
 import shutil
 import sys
 import time
@@ -49,7 +50,7 @@ from .relight.rbf import rbf_model
 from .relight.validate import method_errors
 from .shadow import active_region, estimate_noise, shadow_ratio
 
-__all__ = ["import_dataset", "Compositor", "CompositeJob", "composite", "composite_video", "RunStats", "relight_image",
+__all__ = ["import_dataset", "PlacedLights", "calibrate_gain", "Compositor", "CompositeJob", "composite", "composite_video", "RunStats", "relight_image",
            "detect_lights", "lights_source", "calibrate_lens", "calibrate_orientation", "pack"]
 
 log = logging.getLogger("vidcomp")
@@ -187,16 +188,52 @@ class _LightsFile(list):
         return len(self)
 
 
-def lights_source(*, lights=None, probe=None, calib=None, probe_gain=1.0, probe_color="srgb", track=True):
+def lights_source(*, lights=None, probe=None, calib=None, probe_gain=None, probe_color="srgb", track=True,
+                  need_gain=False):
     """The lights stage: a lights.jsonl file, or a probe video detected frame by frame.
 
-    Returns an iterable of per-frame light lists with ``frames`` (the count, None while unknown).
+    ``probe_gain`` None: the lens file's ``gain``.  ``need_gain``: compositing needs intensities in
+    dataset-light units, so a probe with no gain at all is refused (an object lit in probe units comes
+    out black or white, silently).  Returns an iterable of per-frame light lists with ``frames``
+    (the count, None while unknown).
     """
     if probe is None:
         return _LightsFile(load_lights_jsonl(lights))
     if not calib:
         raise InputError("--probe", "needs --calib LENS.yaml")
-    return ProbeStage(probe, load_lens(calib), color=probe_color, gain=probe_gain, track=track)
+    lens = load_lens(calib)
+    if need_gain and probe_gain is None and lens.gain is None:
+        raise InputError(calib, "has no 'gain' and --probe-gain is not given: the probe's intensities need a "
+                                "gain into dataset-light units (measure one with 'vidcomp calibrate-gain')")
+    return ProbeStage(probe, lens, color=probe_color, gain=probe_gain, track=track)
+
+
+class PlacedLights:
+    """A probe's lights placed where compositing needs them (docs/formats.md 3.1).
+
+    A light seen in a probe has a direction and no distance.  By default it goes on the dataset's light
+    surface (the paper's assumption, and what ``nearest`` and ``barycentric`` assume): a point light at
+    ``center + radius * direction``, of the same intensity.  ``distance`` (metres from the object's
+    centre) places it there instead, its intensity times ``(distance / radius)^2`` so that it lights the
+    object as the probe saw; ``inf`` keeps it directional.  Distant-light datasets keep directions.
+    """
+
+    def __init__(self, stage, dataset, distance=None):
+        self.stage, self.dataset, self.distance = stage, dataset, distance
+
+    def __getattr__(self, name):  # frames, fps: the stage's
+        return getattr(self.stage, name)
+
+    def __iter__(self):
+        ds = self.dataset
+        keep = ds.distant or self.distance == math.inf
+        d = ds.radius if self.distance is None else self.distance
+        for lights in self.stage:
+            if keep:
+                yield lights
+                continue
+            yield [PointLight(ds.center + d * light.direction, light.intensity * (d / ds.radius) ** 2)
+                   if isinstance(light, DirectionalLight) else light for light in lights]
 
 
 def composite_video(compositor, source, lights_per_frame, sink, *, offset=0, transfer="srgb", progress=True,
@@ -328,7 +365,8 @@ class CompositeJob:
     lights: str | None = None
     probe: str | None = None
     calib: str | None = None
-    probe_gain: float = 1.0
+    probe_gain: float | None = None   # None: the lens file's gain (compositing refuses a probe with none)
+    light_distance: float | None = None  # probe lights' distance from the object; None: the light surface
     probe_color: str = "srgb"
     active_region: str | None = None
     method: str = "auto"
@@ -356,8 +394,10 @@ def composite(job: CompositeJob):
         raise InputError("--method", f"unknown method {job.method!r}; valid: {', '.join(METHODS)}")
     device = resolve_device(job.device)
     stage = lights_source(lights=job.lights, probe=job.probe, calib=job.calib, probe_gain=job.probe_gain,
-                          probe_color=job.probe_color)
+                          probe_color=job.probe_color, need_gain=True)
     ds = load_dataset(job.dataset)
+    if job.probe is not None:
+        stage = PlacedLights(stage, ds, job.light_distance)
     if ds.background is None:
         raise InputError(Path(job.dataset) / "dataset.json", "has no 'background' dataset: compositing needs one")
     bg = load_dataset(ds.background)
@@ -446,13 +486,13 @@ def relight_image(dataset, lights, output, *, method="auto", tolerance=AUTO_TOLE
     return info
 
 
-def detect_lights(probe, calib, output, *, gain=1.0, color="srgb", track=True):
+def detect_lights(probe, calib, output, *, gain=None, color="srgb", track=True):
     """``vidcomp lights``: the probe's lights per frame into a lights.jsonl (docs/formats.md section 3.2)."""
     t0 = time.perf_counter()
     stage = ProbeStage(probe, load_lens(calib), color=color, gain=gain, track=track)
     lines, n = [], 0
     for i, dets, _ in stage.detections():
-        lines.append(json.dumps({"frame": i, "lights": [d.to_json(gain) for d in dets]}))
+        lines.append(json.dumps({"frame": i, "lights": [d.to_json(stage.gain) for d in dets]}))
         n += len(dets)
     with atomic_path(output) as tmp:
         tmp.write_text("\n".join(lines) + "\n")
@@ -545,3 +585,38 @@ def import_dataset(src, output, *, mask=None, intensities=None, saturation="auto
     log.info("%s: %d distant lights, %dx%d, %s, %d clipped samples%s", out, len(ds.positions), ds.width,
              ds.height, ds.color, clipped, ", with mask" if ds.mask is not None else "")
     return out
+
+
+def calibrate_gain(calib, probe, *, intensity=1.0, output=None):
+    """``vidcomp calibrate-gain``: the probe gain from a probe frame of one light of known intensity.
+
+    ``intensity``: the light's intensity in dataset-light units as it lights the object (a dataset light,
+    seen in the probe from the object's place, is 1).  The brightest light of the probe's first frame is
+    taken; the gain (dataset units per probe unit, luminance) is stored in the lens file (``output``, or
+    ``calib`` in place).  Returns the gain.
+    """
+    if not (math.isfinite(intensity) and intensity > 0):
+        raise InputError("--intensity", f"must be a positive number, got {intensity}")
+    lens = load_lens(calib)
+    stage = ProbeStage(probe, lens, gain=1.0, track=False)
+    for _, dets, _ in stage.detections():
+        break
+    else:
+        raise InputError(probe, "no probe frames")
+    points = [d for d in dets if not d.extended]
+    if not points:
+        raise InputError(probe, "no light detected in the first frame")
+    if len(points) > 1:
+        log.warning("%s: %d lights detected; the brightest is taken as the known one", probe, len(points))
+    bright = max(points, key=lambda d: float(d.intensity @ np.array([0.2126, 0.7152, 0.0722])))
+    measured = float(bright.intensity @ np.array([0.2126, 0.7152, 0.0722]))
+    if not measured > 0:
+        raise InputError(probe, "the detected light has no intensity")
+    if bright.saturated:
+        log.warning("%s: the light is clipped; its intensity comes from its glow (expose the probe darker "
+                    "for an exact gain)", probe)
+    lens.gain = intensity / measured
+    save_lens(output or calib, lens)
+    log.info("%s: gain %.6g (a light of intensity %g measured %.6g probe units)", output or calib, lens.gain,
+             intensity, measured)
+    return lens.gain

@@ -111,3 +111,42 @@ def test_probe_stage_streams_frame_by_frame(tmp_path):
     assert len(next(it)) == 1 and len(next(it)) == 1
     with pytest.raises(InputError, match="0003.exr"):
         next(it)
+
+
+def test_probe_lights_go_on_the_light_surface_unless_told():
+    import math
+
+    import vidcomp as vc
+    from vidcomp.pipeline import PlacedLights
+    ds = vc.load_dataset(SAMPLE / "dataset", images=False)
+    d = np.array([0.0, -0.6, -0.8])
+    frames = [[vc.DirectionalLight(d, 2.0)]]
+    (on,) = list(PlacedLights(frames, ds))
+    assert isinstance(on[0], vc.PointLight)
+    np.testing.assert_allclose(on[0].position, ds.center + ds.radius * d)
+    np.testing.assert_allclose(on[0].intensity, 2.0)
+    (near,) = list(PlacedLights(frames, ds, 0.5 * ds.radius))  # as bright at the object from half as far
+    np.testing.assert_allclose(near[0].position, ds.center + 0.5 * ds.radius * d)
+    np.testing.assert_allclose(near[0].intensity, 0.5)
+    (far,) = list(PlacedLights(frames, ds, math.inf))
+    assert isinstance(far[0], vc.DirectionalLight)
+
+
+def test_gain_from_calibrate_gain_or_refused(tmp_path, capsys):
+    """calibrate-gain stores the gain in the lens file and compositing uses it; with no gain at all
+    compositing refuses (the object would come out in probe units)."""
+    from vidcomp.probe import load_lens
+    lens = fisheye_lens(size=320)
+    lens.R = R_UP
+    save_lens(tmp_path / "lens.yaml", lens)
+    one = _probe_sequence(tmp_path, [[load_lights_jsonl(SAMPLE / "video" / "lights.jsonl")[0][0]]], lens)
+    base = ["composite", "--dataset", str(SAMPLE / "dataset"), "--video", str(SAMPLE / "video" / "frames" / "%04d.png"),
+            "--probe", one, "--calib", str(tmp_path / "lens.yaml"), "--no-progress", "-o", str(tmp_path / "o.mp4")]
+    assert main(base) == 2
+    err = capsys.readouterr().err
+    assert "lens.yaml" in err and "calibrate-gain" in err and not (tmp_path / "o.mp4").exists()
+    intensity = float(np.mean(load_lights_jsonl(SAMPLE / "video" / "lights.jsonl")[0][0].intensity))
+    assert main(["calibrate-gain", str(tmp_path / "lens.yaml"), "--probe", one, "--intensity", str(intensity)]) == 0
+    gain = load_lens(tmp_path / "lens.yaml").gain
+    # the probe was rendered at 1 / GAIN probe units per dataset unit; the lobe integral is the detector's
+    assert abs(gain / GAIN - 1) < 0.05, gain

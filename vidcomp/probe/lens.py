@@ -50,6 +50,7 @@ class Lens:
     model : 'fisheye' or 'omnidir';  K : (3, 3);  D : (4,);  xi : float (omnidir)
     R : (3, 3) probe frame -> scene frame;  size : (width, height) pixels
     circle : ((u, v), radius) pixels, or None
+    gain : float or None             detected intensities times this are in dataset-light units
     """
     model: str
     K: np.ndarray
@@ -58,6 +59,7 @@ class Lens:
     xi: float = 0.0
     R: np.ndarray = field(default_factory=lambda: np.eye(3))
     circle: tuple | None = None
+    gain: float | None = None  # probe units -> dataset-light units (vidcomp calibrate-gain), when measured
 
     # ----- forward: directions -> pixels -------------------------------------------------------
     def project(self, dirs):
@@ -264,6 +266,12 @@ def load_lens(path) -> Lens:
             if cc.size != 2 or not np.all(np.isfinite(cc)) or not 0 < r.real() < math.inf:
                 raise InputError(path, "'circle_center' must be [u, v] and 'circle_radius' positive")
             circle = ((float(cc[0]), float(cc[1])), float(r.real()))
+        gain = None
+        g = node("gain", required=False)
+        if g is not None:
+            gain = float(g.real())
+            if not (math.isfinite(gain) and 0 < gain <= 1e12):
+                raise InputError(path, f"'gain' must be a positive number, got {gain}")
     except (cv2.error, SystemError, TypeError, ValueError, OverflowError, IndexError, AttributeError) as exc:
         if isinstance(exc, InputError):
             raise
@@ -273,7 +281,7 @@ def load_lens(path) -> Lens:
     K = np.asarray(K, np.float64)
     if not np.all(np.isfinite(K)) or K[0, 0] <= 0 or K[1, 1] <= 0:
         raise InputError(path, "'K' must be finite with positive focal lengths")
-    return Lens(model, K, np.asarray(D, np.float64).ravel(), size, xi, np.asarray(R, np.float64), circle)
+    return Lens(model, K, np.asarray(D, np.float64).ravel(), size, xi, np.asarray(R, np.float64), circle, gain)
 
 
 def save_lens(path, lens: Lens, *, extra: dict | None = None) -> None:
@@ -292,6 +300,8 @@ def save_lens(path, lens: Lens, *, extra: dict | None = None) -> None:
         if lens.circle is not None:
             fs.write("circle_center", np.asarray(lens.circle[0], np.float64).reshape(1, 2))
             fs.write("circle_radius", float(lens.circle[1]))
+        if lens.gain is not None:
+            fs.write("gain", float(lens.gain))
         for k, v in (extra or {}).items():
             fs.write(k, v)
         fs.release()

@@ -28,7 +28,8 @@ class ProbeStage:
     spec : str               image, image sequence, video file, device or stream
     lens : Lens              the probe's calibration (its size must be the frames')
     color : {'srgb', 'linear'}  transfer function of 8-bit frames (float frames are linear)
-    gain : float             detected intensities times this are in dataset-light units
+    gain : float or None     detected intensities times this are in dataset-light units; None: the
+                             lens file's ``gain`` (vidcomp calibrate-gain), else 1 (probe units)
     track : bool             keep identities and smooth over frames (:class:`LightTracker`)
 
     Iterating yields, per probe frame, its lights (a list of DirectionalLight);
@@ -36,7 +37,9 @@ class ProbeStage:
     frames are read as they are needed, so a live probe drives a live composite.
     """
 
-    def __init__(self, spec, lens, *, color="srgb", gain=1.0, track=True, detector=None):
+    def __init__(self, spec, lens, *, color="srgb", gain=None, track=True, detector=None):
+        if gain is None:
+            gain = lens.gain if lens.gain is not None else 1.0
         if not gain > 0:
             raise InputError("--probe-gain", f"must be positive, got {gain}")
         self.spec, self.lens, self.gain = str(spec), lens, float(gain)
