@@ -84,3 +84,35 @@ def test_float_plate_into_ffv1_keeps_16_bits(tmp_path):
     assert len(frames) == 6 and frames[0].dtype == np.uint16
     want = np.clip(np.rint(read_image(out / "c.1002.exr", raw=True) * 65535), 0, 65535)
     assert np.abs(frames[1].astype(np.int64) - want).max() <= 1  # lossless 16-bit (rounding only)
+
+
+def test_an_acescg_plate_is_composited_in_linear_rec709_and_returned_in_acescg(tmp_path):
+    """--video-color ACEScg: the plate converted to linear Rec.709 for compositing, the result back to
+    ACEScg; untouched pixels keep the plate's values bit for bit; the EXR says AP1."""
+    from vidcomp.io.ocio import from_working, to_working
+    rec = _plate(tmp_path, ".exr", "float", 0.9)  # linear Rec.709
+    aces = tmp_path / "aces"
+    aces.mkdir()
+    for i in range(6):
+        write_image(aces / f"p.{1001 + i}.exr", from_working(read_image(rec / f"p.{1001 + i}.exr", raw=True),
+                                                              "ACEScg"), pixel_format="float", transfer="linear")
+    a, b = tmp_path / "a", tmp_path / "b"
+    a.mkdir(), b.mkdir()
+    assert _run(rec, ".exr", a) == 0
+    assert _run(aces, ".exr", b, "--video-color", "ACEScg") == 0
+    ds = vc.load_dataset(SAMPLE / "dataset")
+    region = Compositor(ds, vc.load_dataset(ds.background), method="barycentric").region
+    got = read_image(b / "c.1002.exr", raw=True)
+    src = read_image(aces / "p.1002.exr", raw=True)
+    assert np.array_equal(got[~region], src[~region])
+    # the same composite as the Rec.709 plate's, seen in Rec.709 (float32 matrix round trips: 1e-5)
+    np.testing.assert_allclose(to_working(got, "ACEScg"), read_image(a / "c.1002.exr", raw=True), atol=2e-5)
+    spec = oiio.ImageInput.open(str(b / "c.1002.exr")).spec()
+    assert np.allclose(spec.getattribute("chromaticities")[:2], (0.713, 0.293))
+
+
+def test_an_unknown_colour_space_is_refused(tmp_path, capsys):
+    plate = _plate(tmp_path, ".exr", "float", 0.9)
+    (tmp_path / "o").mkdir()
+    assert _run(plate, ".exr", tmp_path / "o", "--video-color", "NoSuchSpace") == 2
+    assert "unknown colour space 'NoSuchSpace'" in capsys.readouterr().err

@@ -112,9 +112,10 @@ def _build_parser():
     _method_options(c, device_help="cpu: numpy/numba (default); cuda: torch on the GPU, datasets resident there "
                                    "(the depth method's geometry too, but for pixels its candidates miss); auto: "
                                    "cuda when torch sees one")
-    c.add_argument("--video-color", default=None, choices=("srgb", "linear"),
-                   help="transfer function of the video's values (default: linear for float plates such as EXR, "
-                        "srgb otherwise); the output is encoded the same way")
+    c.add_argument("--video-color", default=None, metavar="SPACE",
+                   help="the video's colour: srgb, linear (Rec.709 primaries), or an OpenColorIO colour space "
+                        "(ACEScg, ACES2065-1, 'Linear Rec.2020', 'Rec.1886 Rec.709 - Display', ...); default: "
+                        "linear for float plates such as EXR, srgb otherwise; the output is encoded the same way")
     c.add_argument("--offset", type=int, default=0, metavar="N", help="video frame i uses the lights of frame i+N")
     c.add_argument("--fps", type=float, metavar="RATE", help="an image sequence's frame rate (default 24)")
     c.add_argument("--live", action="store_true",

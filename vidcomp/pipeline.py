@@ -39,6 +39,8 @@ from .dataset import decode_stack, load_dataset, match_background, pack_compress
 from .dataset.importer import import_capture
 from .errors import InputError
 from .io.images import WRITE_FORMATS, atomic_path, check_output, read_image, write_image
+from .io.ocio import OWN as OWN_TRANSFERS
+from .io.ocio import from_working, resolve_space, to_working
 from .io.sequence import find_frames, parse_pattern
 from .io.video import Prefetcher, check_sink, is_pattern, open_sink, open_source
 from .lights import DirectionalLight, PointLight, load_lights, load_lights_jsonl
@@ -147,6 +149,15 @@ class Compositor:
         """The composited frame, encoded like the input: (H, W, 3) uint8, or float32 for a float frame
         (EXR, float or 16-bit plates: kept float end to end, :func:`vidcomp.composite.composite_float`)."""
         obj, bg = self.relit(lights)
+        if transfer not in OWN_TRANSFERS:  # an OpenColorIO space: composite in linear Rec.709, convert back
+            r = self.relighters[0]
+            f = frame_u8.astype(np.float32) / 255.0 if frame_u8.dtype == np.uint8 else frame_u8
+            comp = composite_float(to_working(f, transfer), r.to_numpy(obj), self.relighters[1].to_numpy(bg),
+                                   self.noise, self.alpha, self.region, transfer="linear")
+            enc = from_working(comp, transfer)
+            if frame_u8.dtype == np.uint8:
+                enc = np.clip(np.rint(enc * 255.0), 0, 255).astype(np.uint8)
+            return np.where(self.region[..., None], enc, frame_u8)  # untouched pixels: the plate's own values
         if frame_u8.dtype != np.uint8:
             r = self.relighters[0]
             return composite_float(frame_u8, r.to_numpy(obj), self.relighters[1].to_numpy(bg), self.noise,
@@ -329,7 +340,11 @@ def _write_layers(path, compositor, lights, frame, out, transfer):
     the plate multiplied by the shadow (docs/compositing.md shows it in Nuke and Blender).
     """
     obj, P = compositor.layers(lights)
-    decode = decode_u8 if frame.dtype == np.uint8 else decode_float
+    if transfer in OWN_TRANSFERS:
+        decode = decode_u8 if frame.dtype == np.uint8 else decode_float
+    else:
+        def decode(x, space):
+            return to_working(x.astype(np.float32) / 255.0 if x.dtype == np.uint8 else x, space)
     comp, plate = decode(out, transfer), decode(frame, transfer)
     alpha = compositor.alpha[..., None]
     shadow = np.where(compositor.region[..., None], P, np.float32(1.0))
@@ -407,6 +422,8 @@ def composite(job: CompositeJob):
         if a.shape[:2] != (ds.height, ds.width):
             raise InputError(job.active_region, f"is {a.shape[1]}x{a.shape[0]}, the dataset is {ds.width}x{ds.height}")
         active = a.max(axis=2) > 0
+    if job.video_color is not None:
+        resolve_space(job.video_color)  # an unknown name is refused before any work
     if job.fps is not None and not (0 < job.fps <= 1000):
         raise InputError("--fps", f"must be a positive rate of at most 1000, got {job.fps}")
     source = open_source(job.video, fps=job.fps, live=job.live)
@@ -431,9 +448,10 @@ def composite(job: CompositeJob):
         log.info("compiling the relighting and compositing kernels for this machine: the first frame takes a "
                  "minute or two, once (later runs load them from numba's cache)")
     comp = Compositor(ds, bg, active=active, method=job.method, tolerance=job.tolerance, device=device)
+    transfer = (resolve_space(job.video_color) if job.video_color else
+                "linear" if source.pixel_format in ("half", "float", "double") else "srgb")
     sink = open_sink(job.output, ds.width, ds.height, source.fps, crf=job.crf, plate_format=source.pixel_format,
-                     codec=job.codec)
-    transfer = job.video_color or ("linear" if source.pixel_format in ("half", "float", "double") else "srgb")
+                     codec=job.codec, space=transfer)
     stats = composite_video(comp, source, stage, sink, offset=job.offset, transfer=transfer,
                             progress=job.progress, layers_pattern=job.exr_layers, done=done)
     return stats, comp

@@ -144,7 +144,8 @@ def atomic_path(path):
         raise
 
 
-def write_image(path, image, *, pixel_format: str | None = None, transfer: str | None = None) -> None:
+def write_image(path, image, *, pixel_format: str | None = None, transfer: str | None = None,
+                chromaticities=None) -> None:
     """Write a linear image atomically; the extension picks the file format.
 
     Parameters
@@ -158,6 +159,8 @@ def write_image(path, image, *, pixel_format: str | None = None, transfer: str |
         Override the OpenImageIO pixel format ('half', 'float', 'uint8', 'uint16').
     transfer : {'linear', 'srgb'}, optional
         Override the transfer function written.
+    chromaticities : 8 floats, optional
+        EXR only: the primaries and white the values are in (OpenEXR's ``chromaticities``).
     """
     path = Path(path)
     ext = path.suffix.lower()
@@ -186,6 +189,8 @@ def write_image(path, image, *, pixel_format: str | None = None, transfer: str |
         spec = oiio.ImageSpec(w, h, c, fmt)
         if ext == ".exr":
             spec.attribute("compression", "zip")
+            if chromaticities is not None:
+                spec.attribute("chromaticities", oiio.TypeDesc("float[8]"), tuple(float(x) for x in chromaticities))
         if ext in (".jpg", ".jpeg"):
             spec.attribute("Compression", "jpeg:95")
         ok = out.open(os.fspath(tmp), spec) and out.write_image(img)

@@ -26,6 +26,7 @@ import numpy as np
 
 from ..errors import InputError
 from .images import check_output, image_size, read_image, write_image
+from .ocio import chromaticities
 from .sequence import find_frames, is_pattern, parse_pattern
 
 __all__ = ["open_source", "open_sink", "check_sink", "VideoSource", "is_pattern", "sequence_files", "LIVE_PREFIXES",
@@ -293,9 +294,10 @@ class _SequenceSink:
     plate, else float; 16-bit PNG; TIFF as the plate (float for half); JPEG 8-bit.
     """
 
-    def __init__(self, spec, plate_format="uint8"):
+    def __init__(self, spec, plate_format="uint8", space="srgb"):
         self.pattern = parse_pattern(spec)
         self.plate_format = plate_format
+        self.chromaticities = chromaticities(space)
         self.count = 0
 
     def _format(self, ext):
@@ -311,7 +313,7 @@ class _SequenceSink:
         else:
             ext = os.path.splitext(path)[1].lower()
             write_image(path, frame, pixel_format=self._format(".tif" if ext == ".tiff" else ext),
-                        transfer="linear")
+                        transfer="linear", chromaticities=self.chromaticities if ext == ".exr" else None)
         self.count += 1
 
     def close(self, ok=True):
@@ -342,7 +344,7 @@ def check_sink(spec: str, codec: str | None = None) -> None:
     check_output(path)
 
 
-def open_sink(spec: str, width, height, fps, *, crf=18, plate_format="uint8", codec=None):
+def open_sink(spec: str, width, height, fps, *, crf=18, plate_format="uint8", codec=None, space="srgb"):
     """A video file (by extension, or ``codec``), ``-`` (NUT on standard output) or an image sequence
     (io/sequence.py names), checked by :func:`check_sink`.
 
@@ -350,7 +352,7 @@ def open_sink(spec: str, width, height, fps, *, crf=18, plate_format="uint8", co
     """
     check_sink(spec, codec)
     if is_pattern(str(spec)):
-        return _SequenceSink(str(spec), plate_format)
+        return _SequenceSink(str(spec), plate_format, space)
     return _VideoSink(spec, width, height, fps, crf, choose_codec(spec, codec), plate_format)
 
 
