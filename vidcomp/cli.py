@@ -117,6 +117,9 @@ def _build_parser():
                         "(ACEScg, ACES2065-1, 'Linear Rec.2020', 'Rec.1886 Rec.709 - Display', ...); default: "
                         "linear for float plates such as EXR, srgb otherwise; the output is encoded the same way")
     c.add_argument("--offset", type=int, default=0, metavar="N", help="video frame i uses the lights of frame i+N")
+    c.add_argument("--frames", metavar="FIRST-LAST",
+                   help="write only the frames numbered FIRST to LAST (input frame numbers: a sequence's own, a "
+                        "video's index from 0), identical to those of the full run: a farm's chunk")
     c.add_argument("--fps", type=float, metavar="RATE", help="an image sequence's frame rate (default 24)")
     c.add_argument("--live", action="store_true",
                    help="the source arrives in real time: frames are dropped when compositing is slower "
@@ -254,7 +257,7 @@ def _cmd_composite(args):
         active_region=args.active_region, method=args.method, tolerance=_speed_choice(args),
         video_color=args.video_color, offset=args.offset, device=args.device, crf=args.crf, codec=args.codec,
         exr_layers=args.exr_layers, resume=args.resume, progress=not args.no_progress and not args.quiet,
-        fps=args.fps, live=True if args.live else None)
+        fps=args.fps, live=True if args.live else None, frames=_frame_range(args.frames))
     stats, comp = pipeline.composite(job)
     for note in stats.notes + comp.notes:
         log.warning("%s", note)
@@ -266,6 +269,20 @@ def _cmd_composite(args):
         log.warning("interrupted: %s holds the %d frames done", args.output, stats.frames)
         return 130
     return 0
+
+
+def _frame_range(text):
+    """--frames FIRST-LAST (or one number) as (first, last)."""
+    if text is None:
+        return None
+    m = re.fullmatch(r"\s*(\d{1,9})\s*(?:-\s*(\d{1,9})\s*)?", text)
+    if not m:
+        raise InputError("--frames", f"must be FIRST-LAST (frame numbers), got {text!r}")
+    first = int(m.group(1))
+    last = int(m.group(2)) if m.group(2) else first
+    if last < first:
+        raise InputError("--frames", f"LAST must not be before FIRST, got {text!r}")
+    return first, last
 
 
 def _light_distance(text):

@@ -248,14 +248,15 @@ class PlacedLights:
 
 
 def composite_video(compositor, source, lights_per_frame, sink, *, offset=0, transfer="srgb", progress=True,
-                    layers_pattern=None, done=frozenset()):
+                    layers_pattern=None, done=frozenset(), frames=None):
     """The frame loop: returns :class:`RunStats`.
 
     ``lights_per_frame`` (any iterable of per-frame light lists; its ``frames``
     or ``len`` is used when known) lights the ``i``-th video frame with its entry
     ``i + offset``.  Each output frame carries its input frame's number (an image
     sequence's own, else the frame's index from 0); numbers in ``done`` are
-    skipped (``--resume``).  The sink is closed in every case: on
+    skipped (``--resume``), and so are numbers outside ``frames`` ((first, last), ``--frames``; the source
+    may yield None for those).  The sink is closed in every case: on
     KeyboardInterrupt it keeps the frames done (a valid, playable file).
     """
     stats = RunStats()
@@ -287,6 +288,10 @@ def composite_video(compositor, source, lights_per_frame, sink, *, offset=0, tra
                 break
             number = source.numbers[i] if source.numbers is not None else i
             if number in done:  # this frame's output is there already (--resume)
+                continue
+            if frames is not None and not frames[0] <= number <= frames[1]:
+                if number > frames[1]:
+                    break  # past the range: nothing more to read
                 continue
             if frame.shape[:2] != (compositor.ds.height, compositor.ds.width):
                 raise InputError(source.name, f"frame is {frame.shape[1]}x{frame.shape[0]}, the dataset is "
@@ -396,6 +401,7 @@ class CompositeJob:
     progress: bool = True
     fps: float | None = None    # an image sequence's rate (default 24)
     live: bool | None = None    # the source arrives in real time (default: devices and network streams)
+    frames: tuple | None = None  # (first, last) input frame numbers to write (--frames); None: all
 
 
 def composite(job: CompositeJob):
@@ -426,7 +432,10 @@ def composite(job: CompositeJob):
         resolve_space(job.video_color)  # an unknown name is refused before any work
     if job.fps is not None and not (0 < job.fps <= 1000):
         raise InputError("--fps", f"must be a positive rate of at most 1000, got {job.fps}")
-    source = open_source(job.video, fps=job.fps, live=job.live)
+    if job.frames is not None and not (0 <= job.frames[0] <= job.frames[1]):
+        raise InputError("--frames", f"must be FIRST-LAST with 0 <= FIRST <= LAST, got {job.frames}")
+    wanted = None if job.frames is None else (lambda n: job.frames[0] <= n <= job.frames[1])
+    source = open_source(job.video, fps=job.fps, live=job.live, wanted=wanted)
     if (source.width, source.height) != (ds.width, ds.height):
         source.close()
         raise InputError(job.video, f"video is {source.width}x{source.height}, the dataset is {ds.width}x{ds.height}")
@@ -453,7 +462,7 @@ def composite(job: CompositeJob):
     sink = open_sink(job.output, ds.width, ds.height, source.fps, crf=job.crf, plate_format=source.pixel_format,
                      codec=job.codec, space=transfer)
     stats = composite_video(comp, source, stage, sink, offset=job.offset, transfer=transfer,
-                            progress=job.progress, layers_pattern=job.exr_layers, done=done)
+                            progress=job.progress, layers_pattern=job.exr_layers, done=done, frames=job.frames)
     return stats, comp
 
 

@@ -94,3 +94,18 @@ def test_a_file_on_a_pipe_is_every_frame(tmp_path):
     for i in (0, 23):
         assert np.array_equal(read_image(tmp_path / "pipe" / f"{i:04d}.png", raw=True),
                               read_image(tmp_path / "file" / f"{i:04d}.png", raw=True))
+
+
+def test_frames_writes_exactly_that_range_identical_to_the_full_run(tmp_path):
+    plate = tmp_path / "plate"
+    plate.mkdir()
+    for i in range(24):
+        shutil.copyfile(FRAMES / f"{i:04d}.png", plate / f"shot.{1001 + i}.png")
+    full, part = tmp_path / "full", tmp_path / "part"
+    full.mkdir(), part.mkdir()
+    assert _composite(plate / "shot.####.png", full / "c.####.png") == 0
+    assert _composite(plate / "shot.####.png", part / "c.####.png", "--frames", "1006-1010") == 0
+    assert sorted(p.name for p in part.iterdir()) == [f"c.{n}.png" for n in range(1006, 1011)]
+    for n in range(1006, 1011):
+        assert np.array_equal(read_image(part / f"c.{n}.png", raw=True), read_image(full / f"c.{n}.png", raw=True))
+    assert _composite(plate / "shot.####.png", part / "c.####.png", "--frames", "10-5") == 2

@@ -84,17 +84,19 @@ def _rgb(frame):
         return frame.to_ndarray(format="rgb24")
 
 
-def open_source(spec: str, *, fps=None, live: bool | None = None) -> VideoSource:
+def open_source(spec: str, *, fps=None, live: bool | None = None, wanted=None) -> VideoSource:
     """Open a video: a file, an image sequence (io/sequence.py names), a capture device, a stream URL, or
     ``-`` (standard input).
 
     ``fps``: an image sequence's rate (default :data:`SEQUENCE_FPS`).  ``live``: frames arrive in real
     time and may be dropped when processing is slower; default: devices and network streams are live,
     files, sequences and pipes are not (a pipe carries a file: every frame, in order).
+    ``wanted``: a predicate on an image sequence's frame numbers; the files of other frames are not read
+    (the source yields None in their place, so positions still count every frame).
     """
     spec = str(spec)
     if is_pattern(spec):
-        return _open_sequence(spec, Fraction(fps) if fps else SEQUENCE_FPS)
+        return _open_sequence(spec, Fraction(fps) if fps else SEQUENCE_FPS, wanted)
     stream_like = spec.startswith(LIVE_PREFIXES) or spec.startswith("/dev/video") or spec.isdigit()
     if live is None:
         live = stream_like
@@ -138,13 +140,16 @@ def sequence_files(spec) -> tuple[list, list]:
     return numbers, [pattern.path(n) for n in numbers]
 
 
-def _open_sequence(spec, fps):
+def _open_sequence(spec, fps, wanted=None):
     numbers, files = sequence_files(spec)
     w, h, _, fmt = image_size(files[0], format=True)
     eight = fmt in ("uint8", "int8")
 
     def gen():
-        for p in files:
+        for n, p in zip(numbers, files):
+            if wanted is not None and not wanted(n):
+                yield None
+                continue
             img = read_image(p, raw=True)
             if img.shape[:2] != (h, w):
                 raise InputError(p, f"frame is {img.shape[1]}x{img.shape[0]}, the first frame is {w}x{h}")
