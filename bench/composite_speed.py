@@ -65,11 +65,41 @@ def rss_mb():
 class NullSink:
     count = 0
 
-    def write(self, frame):
+    def write(self, frame, number=None):
         self.count += 1
 
     def close(self, ok=True):
         pass
+
+
+def exr_plates(n, w=1920, h=1080):
+    """Film-style plates: an n-frame 1080p half-float EXR sequence in and out, against the same frames as an
+    8-bit PNG sequence in and out, barycentric, the lights changing every frame (same run, same machine)."""
+    from vidcomp.io import write_image
+    ds = build(w, h, 10.0)
+    bg = build(w, h, 10.0)
+    lights = lights_for(ds, n)
+    base = vc.relight(ds, [vc.DirectionalLight(angles_to_dirs(0.0, 45.0), 1.0)], method="nearest")
+    base = np.repeat(base, 3, axis=2) if base.shape[2] == 1 else base
+    with tempfile.TemporaryDirectory() as td:
+        tmp = Path(td)
+        for d in ("exr_in", "exr_out", "png_in", "png_out"):
+            (tmp / d).mkdir()
+        for i in range(n):
+            lin = np.roll(base, i % 7, axis=1) * 1.5  # values above 1: a float plate keeps them
+            write_image(tmp / "exr_in" / f"p.{1001 + i}.exr", lin, pixel_format="half")
+            write_image(tmp / "png_in" / f"p.{1001 + i}.png", np.clip(lin, 0, 1))  # 8-bit sRGB
+        rates = {}
+        for kind, src, out, transfer in (("EXR half", "exr_in/p.####.exr", "exr_out/c.####.exr", "linear"),
+                                         ("PNG 8-bit", "png_in/p.####.png", "png_out/c.####.png", "srgb")):
+            source = open_source(str(tmp / src))
+            comp = Compositor(ds, bg, method="barycentric", active=np.ones((h, w), bool))
+            sink = open_sink(str(tmp / out), w, h, Fraction(24), plate_format=source.pixel_format)
+            stats = composite_video(comp, source, lights, sink, transfer=transfer, progress=False)
+            rates[kind] = stats.frames / stats.seconds
+        print(f"| {w}x{h} plates, barycentric, {n} frames | EXR half in and out {rates['EXR half']:.1f} frames/s | "
+              f"PNG 8-bit in and out {rates['PNG 8-bit']:.1f} frames/s | ratio {rates['EXR half'] / rates['PNG 8-bit']:.2f} |",
+              flush=True)
 
 
 def main():
@@ -77,7 +107,11 @@ def main():
     ap.add_argument("--sizes", default="720x480,1920x1080")
     ap.add_argument("--frames", type=int, default=120)
     ap.add_argument("--long", type=int, default=10000)
+    ap.add_argument("--exr", type=int, default=48, metavar="FRAMES",
+                    help="1080p half-float EXR plates in and out against 8-bit PNG, this many frames (0: skip)")
     args = ap.parse_args()
+    if args.exr > 0:
+        exr_plates(args.exr)
     print(f"# composite speed ({machine()})\n")
     print("| size | method | end-to-end frames/s | decode-only frames/s | decode | relight obj+bg | ratio+composite | encode |")
     print("|---|---|---|---|---|---|---|---|")

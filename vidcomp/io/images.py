@@ -178,8 +178,8 @@ def write_image(path, image, *, pixel_format: str | None = None, transfer: str |
         img = eotf_inverse_sRGB(img)
     if fmt in ("uint8", "uint16"):
         img = np.clip(img, 0.0, 1.0)
-    elif fmt == "half":
-        img = np.clip(img, -65504.0, 65504.0)
+    elif fmt == "half":  # converted here: OpenImageIO's own float -> half conversion costs twice numpy's
+        img = np.clip(img, -65504.0, 65504.0).astype(np.float16)
     img = np.ascontiguousarray(img)
     h, w, c = img.shape
     with atomic_path(path) as tmp:

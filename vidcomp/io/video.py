@@ -296,7 +296,9 @@ class _SequenceSink:
 
     The frames hold encoded values already: they are written as they are.  uint8 frames as 8-bit
     samples; float frames in the plate's precision where the format holds it: EXR half for a half
-    plate, else float; 16-bit PNG; TIFF as the plate (float for half); JPEG 8-bit.
+    plate, else float; 16-bit PNG; TIFF as the plate (float for half); JPEG 8-bit.  Files are written
+    by a thread behind the frame loop (encoding an EXR or a PNG costs as much as compositing it), each
+    atomically; a write's error is raised by the next ``write`` or by ``close``.
     """
 
     def __init__(self, spec, plate_format="uint8", space="srgb"):
@@ -304,6 +306,10 @@ class _SequenceSink:
         self.plate_format = plate_format
         self.chromaticities = chromaticities(space)
         self.count = 0
+        self._queue = queue.Queue(maxsize=2)
+        self._error = None
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
 
     def _format(self, ext):
         plate = self.plate_format
@@ -311,18 +317,35 @@ class _SequenceSink:
                 ".jpeg": "uint8", ".hdr": "float",
                 ".tif": "float" if plate in ("half", "float", "double") else "uint16"}.get(ext, "float")
 
+    def _run(self):
+        while True:
+            item = self._queue.get()
+            if item is None:
+                return
+            if self._error is not None:
+                continue  # after a failure nothing more is written
+            path, frame = item
+            try:
+                if frame.dtype == np.uint8:
+                    write_image(path, frame.astype(np.float32) / 255.0, pixel_format="uint8", transfer="linear")
+                else:
+                    ext = os.path.splitext(path)[1].lower()
+                    write_image(path, frame, pixel_format=self._format(".tif" if ext == ".tiff" else ext),
+                                transfer="linear", chromaticities=self.chromaticities if ext == ".exr" else None)
+            except BaseException as exc:  # noqa: BLE001 - handed to the frame loop
+                self._error = exc
+
     def write(self, frame, number):
-        path = self.pattern.path(number)
-        if frame.dtype == np.uint8:
-            write_image(path, frame.astype(np.float32) / 255.0, pixel_format="uint8", transfer="linear")
-        else:
-            ext = os.path.splitext(path)[1].lower()
-            write_image(path, frame, pixel_format=self._format(".tif" if ext == ".tiff" else ext),
-                        transfer="linear", chromaticities=self.chromaticities if ext == ".exr" else None)
+        if self._error is not None:
+            raise self._error
+        self._queue.put((self.pattern.path(number), frame))
         self.count += 1
 
     def close(self, ok=True):
-        pass
+        self._queue.put(None)
+        self._thread.join()
+        if ok and self._error is not None:
+            raise self._error
 
 
 def check_sink(spec: str, codec: str | None = None) -> None:
