@@ -286,3 +286,8 @@ RBF_CLIPPED_GAIN = 1.0
 # (directions are each frame's own).  Bounds: twice the measured mean, 0.1 degree for the max.
 PROBE_INDEPENDENT_MEAN_DEG = {"moving_fisheye": 0.02, "pairs_omnidir": 0.085}
 PROBE_INDEPENDENT_MAX_DEG = 0.1
+# Their pair-ratio error (each light's detected / true intensity ratio to the frame's brightest, minus 1):
+# clipped lights compared by their glows at equal radii, measured 0.092 (moving_fisheye) and 0.178
+# (pairs_omnidir), was 1.17 and 0.36 with a Gaussian fitted to each glow.  Bound 0.25: a regression to a
+# PSF-shaped model fails it.
+PROBE_INDEPENDENT_RATIO = 0.25

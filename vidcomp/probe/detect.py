@@ -206,6 +206,8 @@ class LightDetector:
                                     None if clipped is None else clipped[ys:ye, xs:xe])
                 if det is not None:
                     out.append(det)
+        if clipped is not None and sum(d.saturated and not d.extended for d in out) >= 1 and len(out) >= 2:
+            _intensities_from_glows(lum, clipped, out, med)
         out.sort(key=lambda d: -float(d.intensity.sum()))
         return out
 
@@ -300,6 +302,83 @@ def _core_peaks(core, sm, sep_px):
         if all(math.hypot(c[0] - q[0], c[1] - q[1]) >= 1.5 * sep_px for q in kept):
             kept.append(c)
     return np.array([[int(round(c[1])), int(round(c[0]))] for c in kept]).reshape(-1, 2)
+
+
+# Glow profiles: annuli one pixel wide, from this many pixels outside the larger clipped core, this many of
+# them.  Near the cores: farther out the glow fades into the room and the noise (on the independent probes
+# 2 to 7 pixels out and 10 to 20 rings made the ratios 2 to 8 times worse than 0 to 2 and 4 to 6)
+GLOW_GAP_PX = 1
+GLOW_RINGS = 5
+
+
+def _profile(lum, clipped, det, others, bgv, r_lo, r_hi):
+    """Mean excess luminance of ``det`` in one-pixel annuli r_lo..r_hi (pixels clipped, or nearer another
+    light than to this one, left out); NaN where an annulus has no pixel left."""
+    cu, cv_ = det.pixel
+    h, w = lum.shape
+    y0, y1 = max(0, int(cv_ - r_hi - 1)), min(h, int(cv_ + r_hi + 2))
+    x0, x1 = max(0, int(cu - r_hi - 1)), min(w, int(cu + r_hi + 2))
+    yy, xx = np.mgrid[y0:y1, x0:x1]
+    r = np.hypot(xx - cu, yy - cv_)
+    ok = ~clipped[y0:y1, x0:x1]
+    for o in others:
+        ok &= np.hypot(xx - o.pixel[0], yy - o.pixel[1]) > r
+    excess = lum[y0:y1, x0:x1] - bgv
+    ring = np.floor(r).astype(int)
+    out = np.full(r_hi - r_lo + 1, np.nan)
+    for k, rr in enumerate(range(r_lo, r_hi + 1)):
+        sel = ok & (ring == rr)
+        if sel.sum() >= 4:
+            out[k] = float(np.mean(excess[sel]))
+    return out
+
+
+def _core_radius(clipped, det, limit=40):
+    cu, cv_ = det.pixel
+    h, w = clipped.shape
+    y0, y1 = max(0, int(cv_) - limit), min(h, int(cv_) + limit + 1)
+    x0, x1 = max(0, int(cu) - limit), min(w, int(cu) + limit + 1)
+    yy, xx = np.mgrid[y0:y1, x0:x1]
+    near = np.hypot(xx - cu, yy - cv_) <= limit / 2
+    return math.sqrt(float((clipped[y0:y1, x0:x1] & near).sum()) / math.pi)
+
+
+def _intensities_from_glows(lum, clipped, dets, bgv):
+    """Clipped lights' intensities relative to a reference light of the same frame, from their glows
+    compared at equal radii (docs/method.md 5).
+
+    Every light of a probe is spread by the same optics, so outside both clipped cores two lights' glows
+    differ only by the ratio of their intensities, whatever the PSF's shape: that ratio (the median over
+    the annuli) scales the reference's intensity.  The reference is the brightest unclipped point light
+    (its intensity is its integral, exact) or else the light with the smallest clipped core (the Gaussian
+    fit is least wrong there).
+    """
+    points = [d for d in dets if not d.extended]
+    if len(points) < 2:
+        return
+    unclipped = [d for d in points if not d.saturated]
+    cores = {id(d): (_core_radius(clipped, d) if d.saturated else 0.0) for d in points}
+    ref = max(unclipped, key=lambda d: float(d.intensity @ LUMA)) if unclipped else \
+        min(points, key=lambda d: cores[id(d)])
+    ref_l = float(ref.intensity @ LUMA)
+    if not ref_l > 0:
+        return
+    for d in points:
+        if d is ref or not d.saturated:
+            continue
+        r_lo = int(math.ceil(max(cores[id(d)], cores[id(ref)]))) + GLOW_GAP_PX
+        r_hi = r_lo + GLOW_RINGS - 1
+        others_d = [o for o in points if o is not d]
+        others_r = [o for o in points if o is not ref]
+        pd = _profile(lum, clipped, d, others_d, bgv, r_lo, r_hi)
+        pr = _profile(lum, clipped, ref, others_r, bgv, r_lo, r_hi)
+        ok = np.isfinite(pd) & np.isfinite(pr) & (pr > 0) & (pd > 0)
+        if ok.sum() < 3:
+            continue
+        ratio = float(np.median(pd[ok] / pr[ok]))
+        d_l = float(d.intensity @ LUMA)
+        colour = d.intensity / d_l if d_l > 0 else np.ones(3)
+        d.intensity = colour * ratio * ref_l
 
 
 def _distinct_peaks(img, peaks, dip=0.8):
