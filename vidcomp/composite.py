@@ -166,6 +166,8 @@ def _srgb_encode(v):
     return np.float32(1.055) * v ** np.float32(1.0 / 2.4) - np.float32(0.055)
 
 
+# The float twin of _fused: the same loop, with the plate's values decoded and encoded in float instead of
+# through the 8-bit tables (kept apart so that the 8-bit hot loop carries no branch for it).
 @COMPOSITING(parallel=True, error_model="numpy")
 def _fused_float(frame, obj, bg, alpha, region, k2, pmax, srgb, out):
     h, w, _ = frame.shape
