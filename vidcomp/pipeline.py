@@ -16,6 +16,7 @@ Each command is a job here; ``vidcomp.cli`` only parses arguments into one.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import logging
@@ -584,10 +585,25 @@ def calibrate_orientation(calib, probe, known, *, output=None, center=None, colo
     return R, res
 
 
+@contextlib.contextmanager
+def _image_bar(what):
+    """A progress callback ``(done, total)`` drawing a bar on a terminal (nothing when stderr is not one)."""
+    bar = tqdm(unit="image", desc=what, file=sys.stderr, leave=False, disable=not sys.stderr.isatty())
+
+    def update(done, total):
+        bar.total = total
+        bar.update(done - bar.n)
+    try:
+        yield update
+    finally:
+        bar.close()
+
+
 def pack(dataset, *, bits=16, compress=None):
     """``vidcomp pack``: the packed store (and, with ``compress`` = K, a K-component PCA) of a dataset."""
     t0 = time.perf_counter()
-    path = pack_dataset(dataset, bits=bits)
+    with _image_bar("packing") as bar:
+        path = pack_dataset(dataset, bits=bits, progress=bar)
     log.info("%s: packed in %.1f s", path, time.perf_counter() - t0)
     if compress is not None:
         p = pack_compressed(load_dataset(dataset), compress)
@@ -602,7 +618,8 @@ def import_dataset(src, output, *, mask=None, intensities=None, saturation="auto
     The dataset is read back as :func:`load_dataset` reads it (a dataset it refuses is removed) and the
     ``rbf`` method's cross-validated parameters reported.  Returns the dataset directory.
     """
-    out = import_capture(src, output, mask=mask, intensities=intensities, saturation=saturation)
+    with _image_bar("importing") as bar:
+        out = import_capture(src, output, mask=mask, intensities=intensities, saturation=saturation, progress=bar)
     try:
         ds = load_dataset(out)
     except BaseException:

@@ -131,7 +131,7 @@ def _rows_from(src, lines):
     return out
 
 
-def import_capture(src, output, *, mask=None, intensities=None, saturation="auto") -> Path:
+def import_capture(src, output, *, mask=None, intensities=None, saturation="auto", progress=None) -> Path:
     """Write a distant-light dataset (docs/formats.md 2) from a DiLiGenT-style folder or an RTI ``.lp`` file.
 
     Parameters
@@ -142,6 +142,7 @@ def import_capture(src, output, *, mask=None, intensities=None, saturation="auto
     intensities : path of a text file, one ``r g b`` (or one number) per light, overriding the source's
     saturation : "auto" (the largest code of an integer format, none for float images), "none", or a
         number (the stored value at which samples clip, docs/formats.md 2)
+    progress : callable ``(done, total)`` or None, called as images are copied
 
     Returns the dataset directory.  Raises InputError naming the file (and line) on bad input; nothing
     is written then.
@@ -207,6 +208,8 @@ def import_capture(src, output, *, mask=None, intensities=None, saturation="auto
             if sat is not None:
                 entry["saturation"] = sat
             doc["lights"].append(entry)
+            if progress:
+                progress(k + 1, len(lights))
         if mpath is not None:
             shutil.copyfile(mpath, tmp / f"mask{mpath.suffix.lower()}")
             doc["mask"] = f"mask{mpath.suffix.lower()}"
