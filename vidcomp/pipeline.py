@@ -49,6 +49,7 @@ from .probe import ProbeStage, load_lens, save_lens
 from .probe.calibrate import calibrate, match_rotation
 from .relight import AUTO_TOLERANCE, METHODS
 from .relight.kernels import SUPERPOSE_COMPILED
+from .relight.lightset import refuse_point_lights
 from .relight.rbf import rbf_model
 from .relight.validate import method_errors
 from .shadow import active_region, estimate_noise, shadow_ratio
@@ -488,9 +489,8 @@ def relight_image(dataset, lights, output, *, method="auto", tolerance=AUTO_TOLE
     device = resolve_device(device)
     t0 = time.perf_counter()
     ds = load_dataset(dataset, compressed=compressed)
-    if ds.distant and any(isinstance(light, PointLight) for light in light_list):
-        raise InputError(lights, "holds a point light, which needs light distances; the dataset's lights are "
-                                 "distant (directions only): give directional lights")
+    if ds.distant:
+        refuse_point_lights(light_list, lights)  # here, to name the lighting file
     if compressed and METHODS.get(method) is not None and METHODS[method].needs_depth:
         raise InputError("--compressed", "the depth method needs the full images (use nearest or barycentric)")
     t1 = time.perf_counter()

@@ -14,7 +14,8 @@ from ..errors import InputError
 from ..lights import AreaLight, DirectionalLight, EnvironmentLight, PointLight
 from .kernels import LightSet
 
-__all__ = ["light_set", "expand_lights", "output_channels", "emission_factor", "MIN_DISTANCE_FRACTION"]
+__all__ = ["light_set", "expand_lights", "output_channels", "emission_factor", "fixed_distance_scale",
+           "accumulate_coefficients", "refuse_point_lights", "MIN_DISTANCE_FRACTION"]
 
 # Lights nearer to a surface point than this fraction of the light-sphere radius
 # count as that far: the inverse-square factor is then capped at ~1e4 x the
@@ -39,9 +40,7 @@ def expand_lights(tri, lights, *, distant: bool = False):
                 samples = [DirectionalLight(s.position - tri.center, s.intensity) for s in samples]
             out.extend(samples)
         elif isinstance(light, PointLight) and distant:
-            raise InputError("lights", f"a point light (at {light.position.tolist()}) needs light distances; "
-                                       "this dataset's lights are distant (directions only): give a "
-                                       "directional light")
+            refuse_point_lights([light], "lights")
         elif isinstance(light, EnvironmentLight):
             continue  # pre-integrated separately (environment.py)
         elif isinstance(light, (PointLight, DirectionalLight)):
@@ -49,6 +48,15 @@ def expand_lights(tri, lights, *, distant: bool = False):
         else:
             raise TypeError(f"not a light: {light!r}")
     return out
+
+
+def refuse_point_lights(lights, where) -> None:
+    """A distant-light dataset's lights have no distance: an InputError (naming ``where``) for a point light."""
+    for light in lights:
+        if isinstance(light, PointLight):
+            raise InputError(where, f"holds a point light (at {light.position.tolist()}), which needs light "
+                                    "distances; the dataset's lights are distant (directions only): give "
+                                    "directional lights")
 
 
 def output_channels(dataset_channels: int, lights) -> int:
@@ -67,6 +75,30 @@ def emission_factor(normal, direction) -> float:
     if not np.any(normal):
         return 1.0
     return 4.0 * max(0.0, -float(np.dot(normal, direction)))
+
+
+def fixed_distance_scale(r, kind, dist, normal, q, rd) -> np.ndarray:
+    """Fixed-distance factors of the images at distances ``r`` from the centre, for one light.
+
+    Each image's own inverse square about the centre: ``|C - L_i|^2 / |C - L|^2`` for a point light
+    (``kind`` 0, at ``dist``, times its emission towards ``q``); ``r^2 / rd^2`` for a directional light,
+    ``rd`` the interpolated radius of the images used.
+    """
+    if kind == 0:
+        return r ** 2 / dist ** 2 * emission_factor(normal, q / max(np.linalg.norm(q), 1e-300))
+    return r ** 2 / rd ** 2
+
+
+def accumulate_coefficients(pairs_per_light, inten):
+    """Per light ``k``, pairs ``(image, weight)``, times the light's intensity ``inten[k]`` (C,), summed per
+    image: ``(idx (K,) int64, coef (K, C) float32)``, the superposition's coefficients."""
+    coef = {}
+    for k, pairs in enumerate(pairs_per_light):
+        for i, s in pairs:
+            if s != 0.0:
+                coef[i] = coef.get(i, 0.0) + s * inten[k].astype(np.float64)
+    idx = np.array(sorted(coef), dtype=np.int64)
+    return idx, np.array([coef[i] for i in idx], dtype=np.float32).reshape(len(idx), inten.shape[1])
 
 
 def light_set(tri, lights, cout: int) -> LightSet:
@@ -104,16 +136,10 @@ def light_set(tri, lights, cout: int) -> LightSet:
             vec[k] = light.direction
             q[k] = light.direction
     idx, w, outside = tri.locate(q)
-    # fixed-distance weights: each corner's own inverse square about the centre,
-    # |C - L_i|^2 / |C - L|^2 (directional: / rd^2, rd the interpolated radius)
     fb_w = np.zeros((n, 3))
     for k in range(n):
         r = np.linalg.norm(tri.rel[idx[k]], axis=1)
         rd[k] = float(w[k] @ r)
-        if kinds[k] == 0:
-            scale = r ** 2 / dist[k] ** 2 * emission_factor(nrm[k], q[k] / max(np.linalg.norm(q[k]), 1e-300))
-        else:
-            scale = r ** 2 / rd[k] ** 2
-        fb_w[k] = w[k] * scale
+        fb_w[k] = w[k] * fixed_distance_scale(r, kinds[k], dist[k], nrm[k], q[k], rd[k])
     return LightSet(kinds, vec, nrm, rd, inten, q, dist, np.ascontiguousarray(idx), fb_w, outside.astype(bool),
                     float(dmin))

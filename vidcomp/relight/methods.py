@@ -32,7 +32,7 @@ from typing import Callable
 import numpy as np
 
 from ..errors import InputError
-from .lightset import emission_factor
+from .lightset import accumulate_coefficients, emission_factor
 from .rbf import rbf_clipped_correction, rbf_coefficients
 
 __all__ = ["Method", "METHODS", "validate_method", "nearest_coefficients", "barycentric_coefficients"]
@@ -62,16 +62,6 @@ class Method:
     clamp: bool = False
 
 
-def _accumulate(pairs_per_light, inten):
-    coef = {}
-    for k, pairs in enumerate(pairs_per_light):
-        for i, s in pairs:
-            if s != 0.0:
-                coef[i] = coef.get(i, 0.0) + s * inten[k].astype(np.float64)
-    idx = np.array(sorted(coef), dtype=np.int64)
-    return idx, np.array([coef[i] for i in idx], dtype=np.float32).reshape(len(idx), inten.shape[1])
-
-
 def nearest_coefficients(dataset, lights):
     """``nearest``: per light, the dataset image closest in direction, times its inverse square about the centre.
 
@@ -93,13 +83,13 @@ def nearest_coefficients(dataset, lights):
         else:
             s = 1.0
         pairs.append([(i, s)])
-    return _accumulate(pairs, lights.inten)
+    return accumulate_coefficients(pairs, lights.inten)
 
 
 def barycentric_coefficients(dataset, lights):
     """``barycentric``: per light, the three images around its direction with their fixed-distance weights."""
     pairs = [zip(lights.fb_idx[k].tolist(), lights.fb_w[k].tolist()) for k in range(len(lights.kinds))]
-    return _accumulate(pairs, lights.inten)
+    return accumulate_coefficients(pairs, lights.inten)
 
 
 METHODS = {

@@ -38,7 +38,8 @@ from scipy.spatial import cKDTree
 
 from ..colour import eotf_inverse_sRGB
 from ..dataset.stack import decode_stack
-from .lightset import emission_factor
+from .lightset import accumulate_coefficients, fixed_distance_scale
+from .triangulation import tangent_basis
 
 __all__ = ["RBFParams", "RBFModel", "CVSamples", "cv_samples", "rbf_model", "rbf_coefficients", "rbf_clipped_correction", "PARAM_GRID",
            "MIN_UNCLIPPED"]
@@ -81,8 +82,8 @@ class RBFModel:
 
         ``exclude``: lights to leave out (clipped samples, a held-out light); the nearest others are used.
         """
-        k = min(self.params.k, len(self.dirs) - (0 if exclude is None else len(exclude)))
         extra = 0 if exclude is None else len(exclude)
+        k = min(self.params.k, len(self.dirs) - extra)
         _, nb = self.tree.query(q, k=min(len(self.dirs), k + extra))
         nb = np.atleast_1d(nb)
         if exclude is not None:
@@ -96,9 +97,7 @@ def solve_weights(dirs, q, spacing, params) -> np.ndarray:
     if n == 1:
         return np.ones(1)
     h = spacing
-    e1 = np.cross(q, (1.0, 0.0, 0.0) if abs(q[0]) < 0.9 else (0.0, 1.0, 0.0))
-    e1 /= np.linalg.norm(e1)
-    e2 = np.cross(q, e1)
+    e1, e2 = tangent_basis(q)
     B = np.column_stack([np.ones(n), dirs @ e1 / h, dirs @ e2 / h])
     m = 3 if n >= 3 else 1
     B = B[:, :m]
@@ -156,13 +155,11 @@ def _evaluation_point(tri, lights, k, spacing) -> np.ndarray:
 
 
 def _light_scale(tri, lights, k, idx, w) -> np.ndarray:
-    """Fixed-distance factors, as barycentric's: each image's inverse square about the centre."""
+    """Fixed-distance factors, as barycentric's (:func:`fixed_distance_scale`); ``rd`` over the positive weights."""
     r = np.linalg.norm(tri.rel[idx], axis=1)
-    if lights.kinds[k] == 0:
-        qn = lights.q[k] / max(np.linalg.norm(lights.q[k]), 1e-300)
-        return r ** 2 / lights.dist[k] ** 2 * emission_factor(lights.nrm[k], qn)
-    rd = float(np.clip(w, 0.0, None) @ r / max(np.clip(w, 0.0, None).sum(), 1e-300))
-    return r ** 2 / rd ** 2
+    wp = np.clip(w, 0.0, None)
+    rd = float(wp @ r / max(wp.sum(), 1e-300))
+    return fixed_distance_scale(r, lights.kinds[k], lights.dist[k], lights.nrm[k], lights.q[k], rd)
 
 
 def light_weights(dataset, lights):
@@ -183,12 +180,8 @@ def light_weights(dataset, lights):
 
 def rbf_coefficients(dataset, lights):
     """``rbf``: per light, k images with the interpolant's weights (clipped samples: :func:`rbf_clipped_correction`)."""
-    coef = {}
-    for k, (idx, s, _) in enumerate(light_weights(dataset, lights)):
-        for i, x in zip(idx.tolist(), s.tolist()):
-            coef[i] = coef.get(i, 0.0) + x * lights.inten[k].astype(np.float64)
-    idx = np.array(sorted(coef), dtype=np.int64)
-    return idx, np.array([coef[i] for i in idx], dtype=np.float32).reshape(len(idx), lights.inten.shape[1])
+    return accumulate_coefficients([zip(idx.tolist(), s.tolist()) for idx, s, _ in light_weights(dataset, lights)],
+                                   lights.inten)
 
 
 def _pixels(stack, j, flat, width):
@@ -267,8 +260,12 @@ def cv_samples(dataset, model) -> CVSamples:
     """:class:`CVSamples` of a dataset: a fixed subsample of its pixels (in the mask), every light.
 
     The exposure maps the subsample's median to 18 % grey: a fixed, scene-independent viewing of
-    linear data, so that errors read as gray levels whatever the capture's scale.
+    linear data, so that errors read as gray levels whatever the capture's scale.  Read once per
+    dataset (cross-validation and :func:`vidcomp.relight.validate.method_errors` share it).
     """
+    cached = dataset.__dict__.get("_cv_samples")
+    if cached is not None:
+        return cached
     n = len(model.dirs)
     flat = _cv_pixels(dataset)
     vals = np.stack([_pixels(dataset.images, j, flat, dataset.width) for j in range(n)]).astype(np.float64)
@@ -280,7 +277,8 @@ def cv_samples(dataset, model) -> CVSamples:
     exposure = 0.18 / med if med > 0 else 1.0
     levels = 255.0 * eotf_inverse_sRGB(np.clip(vals * exposure, 0.0, 1.0))
     held = np.arange(n) if n <= CV_LIGHTS else np.linspace(0, n - 1, CV_LIGHTS).round().astype(int)
-    return CVSamples(vals, clip, exposure, levels, held)
+    dataset.__dict__["_cv_samples"] = cv = CVSamples(vals, clip, exposure, levels, held)
+    return cv
 
 
 def cross_validate(dataset, model) -> RBFParams:

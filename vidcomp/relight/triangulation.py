@@ -27,7 +27,7 @@ from scipy.spatial import ConvexHull, Delaunay, QhullError, cKDTree
 
 from .kernels import OUTSIDE, Boundary, Geometry, cell_candidates, cell_index_many, locate_many
 
-__all__ = ["LightTriangulation", "triangulate_lights", "OUTSIDE"]
+__all__ = ["LightTriangulation", "triangulate_lights", "tangent_basis", "OUTSIDE"]
 
 
 @dataclass(frozen=True)
@@ -97,6 +97,13 @@ class LightTriangulation:
         geo = self.geometry._replace(tris=np.ascontiguousarray(np.asarray(order)[self.tris].astype(np.int32)),
                                      rel=rel, dirs=rel / np.linalg.norm(rel, axis=1, keepdims=True))
         return dataclasses.replace(self, geometry=geo)
+
+
+def tangent_basis(q):
+    """Two unit vectors spanning the tangent plane at unit direction ``q``: (e1, e2), right-handed with ``q``."""
+    e1 = np.cross(q, (1.0, 0.0, 0.0) if abs(q[0]) < 0.9 else (0.0, 1.0, 0.0))
+    e1 /= np.linalg.norm(e1)
+    return e1, np.cross(q, e1)
 
 
 def triangulate_lights(positions, center, radius, *, max_circumradius_factor: float = 2.5):
@@ -184,9 +191,7 @@ def _hull_triangles(dirs):
     if np.min(dirs @ mean) <= 1e-6:
         raise ValueError("the light positions are degenerate (all on one great circle)")
     # gnomonic projection keeps great circles straight, so planar Delaunay is spherical here
-    e1 = np.cross(mean, [1.0, 0, 0] if abs(mean[0]) < 0.9 else [0, 1.0, 0])
-    e1 /= np.linalg.norm(e1)
-    e2 = np.cross(mean, e1)
+    e1, e2 = tangent_basis(mean)
     proj = dirs / (dirs @ mean)[:, None]
     xy = np.stack([proj @ e1, proj @ e2], axis=1)
     if len(dirs) == 3:

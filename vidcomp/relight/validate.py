@@ -25,6 +25,7 @@ import numpy as np
 from scipy.spatial import Delaunay, QhullError
 
 from .rbf import cv_samples, rbf_model
+from .triangulation import tangent_basis
 
 __all__ = ["MethodErrors", "method_errors"]
 
@@ -62,9 +63,7 @@ def _ring_weights(rel, dirs, ring, h):
     lines); the weights are the triangulation's own, of the ray through the flat triangle.
     """
     q = dirs[h]
-    e1 = np.cross(q, (1.0, 0.0, 0.0) if abs(q[0]) < 0.9 else (0.0, 1.0, 0.0))
-    e1 /= np.linalg.norm(e1)
-    e2 = np.cross(q, e1)
+    e1, e2 = tangent_basis(q)
     d = dirs[ring]
     dot = d @ q
     if len(ring) < 3 or np.any(dot <= 0.05):
