@@ -293,7 +293,7 @@ def _light_distance(text):
         d = float(text)
     except ValueError:
         d = float("nan")
-    if not d > 0 or d != d:
+    if not d > 0:  # NaN too
         raise InputError("--light-distance", f"must be a positive number of metres or inf, got {text!r}")
     return d
 

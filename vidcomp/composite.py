@@ -38,8 +38,7 @@ def feather(mask, sigma: float = FEATHER_SIGMA):
 
 def decode_u8(frame_u8, transfer: str):
     """8-bit encoded frame -> linear float32."""
-    v = frame_u8.astype(np.float32) / 255.0
-    return eotf_sRGB(v) if transfer == "srgb" else v
+    return decode_float(frame_u8.astype(np.float32) / 255.0, transfer)
 
 
 def decode_float(frame, transfer: str):

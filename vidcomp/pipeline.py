@@ -35,7 +35,7 @@ from tqdm import tqdm
 from .backend import make_relighter, resolve_device
 from ._jit import cache_is_cold
 from .composite import COMPILED as COMPOSITING_COMPILED
-from .composite import composite_float, composite_fused, decode_float, decode_u8, feather
+from .composite import composite_float, composite_fused, decode_float, feather
 from .dataset import decode_stack, load_dataset, match_background, pack_compressed, pack_dataset
 from .dataset.importer import import_capture
 from .errors import InputError
@@ -47,6 +47,7 @@ from .io.video import Prefetcher, check_sink, is_pattern, open_sink, open_source
 from .lights import DirectionalLight, PointLight, load_lights, load_lights_jsonl
 from .probe import ProbeStage, load_lens, save_lens
 from .probe.calibrate import calibrate, match_rotation
+from .probe.detect import LUMA
 from .relight import AUTO_TOLERANCE, METHODS
 from .relight.kernels import SUPERPOSE_COMPILED
 from .relight.lightset import refuse_point_lights
@@ -54,8 +55,9 @@ from .relight.rbf import rbf_model
 from .relight.validate import method_errors
 from .shadow import active_region, estimate_noise, shadow_ratio
 
-__all__ = ["import_dataset", "PlacedLights", "calibrate_gain", "Compositor", "CompositeJob", "composite", "composite_video", "RunStats", "relight_image",
-           "detect_lights", "lights_source", "calibrate_lens", "calibrate_orientation", "pack"]
+__all__ = ["import_dataset", "PlacedLights", "calibrate_gain", "Compositor", "CompositeJob", "composite",
+           "composite_video", "RunStats", "relight_image", "detect_lights", "lights_source", "calibrate_lens",
+           "calibrate_orientation", "pack"]
 
 log = logging.getLogger("vidcomp")
 
@@ -151,19 +153,17 @@ class Compositor:
         """The composited frame, encoded like the input: (H, W, 3) uint8, or float32 for a float frame
         (EXR, float or 16-bit plates: kept float end to end, :func:`vidcomp.composite.composite_float`)."""
         obj, bg = self.relit(lights)
-        if transfer not in OWN_TRANSFERS:  # an OpenColorIO space: composite in linear Rec.709, convert back
-            r = self.relighters[0]
-            f = frame_u8.astype(np.float32) / 255.0 if frame_u8.dtype == np.uint8 else frame_u8
-            comp = composite_float(to_working(f, transfer), r.to_numpy(obj), self.relighters[1].to_numpy(bg),
-                                   self.noise, self.alpha, self.region, transfer="linear")
+        ocio = transfer not in OWN_TRANSFERS  # an OpenColorIO space: composite in linear Rec.709, convert back
+        if ocio or frame_u8.dtype != np.uint8:
+            obj, bg = (r.to_numpy(a) for r, a in zip(self.relighters, (obj, bg)))
+            if not ocio:
+                return composite_float(frame_u8, obj, bg, self.noise, self.alpha, self.region, transfer=transfer)
+            comp = composite_float(to_working(_plate_values(frame_u8), transfer), obj, bg, self.noise, self.alpha,
+                                   self.region, transfer="linear")
             enc = from_working(comp, transfer)
             if frame_u8.dtype == np.uint8:
                 enc = np.clip(np.rint(enc * 255.0), 0, 255).astype(np.uint8)
             return np.where(self.region[..., None], enc, frame_u8)  # untouched pixels: the plate's own values
-        if frame_u8.dtype != np.uint8:
-            r = self.relighters[0]
-            return composite_float(frame_u8, r.to_numpy(obj), self.relighters[1].to_numpy(bg), self.noise,
-                                   self.alpha, self.region, transfer=transfer)
         if self.relighters[0].backend == "numpy":
             return composite_fused(frame_u8, obj, bg, self.noise, self.alpha, self.region, transfer=transfer)
         import torch  # the torch backend: ratio and composite on its device too
@@ -175,6 +175,11 @@ class Compositor:
         f = torch.as_tensor(np.ascontiguousarray(frame_u8), device=obj.device)
         return torch_composite(f, obj.contiguous(), bg.contiguous(), self.noise, *self._dev_masks,
                                transfer=transfer).cpu().numpy()
+
+
+def _plate_values(frame):
+    """A frame's stored values as float32 (8-bit codes scaled to [0, 1])."""
+    return frame.astype(np.float32) / 255.0 if frame.dtype == np.uint8 else frame
 
 
 def _repeat3(img):
@@ -275,6 +280,7 @@ def composite_video(compositor, source, lights_per_frame, sink, *, offset=0, tra
     for _ in range(max(0, offset)):  # the first lights entries light no frame
         if next(lights_iter, None) is None:
             break
+    layers = parse_pattern(layers_pattern) if layers_pattern else None
     t0 = time.perf_counter()
     ok = False
     seen = 0
@@ -300,8 +306,8 @@ def composite_video(compositor, source, lights_per_frame, sink, *, offset=0, tra
                                               f"{compositor.ds.width}x{compositor.ds.height}")
             out = compositor.frame(frame, lights, transfer=transfer)
             sink.write(out, number)
-            if layers_pattern:
-                _write_layers(parse_pattern(layers_pattern).path(number), compositor, lights, frame, out, transfer)
+            if layers is not None:
+                _write_layers(layers.path(number), compositor, lights, frame, out, transfer)
             stats.frames += 1
             if bar is not None:
                 if stats.frames == 1:  # the first frame may have compiled: its time says nothing of the rest
@@ -347,12 +353,8 @@ def _write_layers(path, compositor, lights, frame, out, transfer):
     the plate multiplied by the shadow (docs/compositing.md shows it in Nuke and Blender).
     """
     obj, P = compositor.layers(lights)
-    if transfer in OWN_TRANSFERS:
-        decode = decode_u8 if frame.dtype == np.uint8 else decode_float
-    else:
-        def decode(x, space):
-            return to_working(x.astype(np.float32) / 255.0 if x.dtype == np.uint8 else x, space)
-    comp, plate = decode(out, transfer), decode(frame, transfer)
+    decode = decode_float if transfer in OWN_TRANSFERS else to_working
+    comp, plate = decode(_plate_values(out), transfer), decode(_plate_values(frame), transfer)
     alpha = compositor.alpha[..., None]
     shadow = np.where(compositor.region[..., None], P, np.float32(1.0))
     h, w = comp.shape[:2]
@@ -430,8 +432,7 @@ def composite(job: CompositeJob):
         if a.shape[:2] != (ds.height, ds.width):
             raise InputError(job.active_region, f"is {a.shape[1]}x{a.shape[0]}, the dataset is {ds.width}x{ds.height}")
         active = a.max(axis=2) > 0
-    if job.video_color is not None:
-        resolve_space(job.video_color)  # an unknown name is refused before any work
+    space = resolve_space(job.video_color) if job.video_color is not None else None  # refused before any work
     if job.fps is not None and not (0 < job.fps <= 1000):
         raise InputError("--fps", f"must be a positive rate of at most 1000, got {job.fps}")
     if job.frames is not None and not (0 <= job.frames[0] <= job.frames[1]):
@@ -459,8 +460,7 @@ def composite(job: CompositeJob):
         log.info("compiling the relighting and compositing kernels for this machine: the first frame takes a "
                  "minute or two, once (later runs load them from numba's cache)")
     comp = Compositor(ds, bg, active=active, method=job.method, tolerance=job.tolerance, device=device)
-    transfer = (resolve_space(job.video_color) if job.video_color else
-                "linear" if source.pixel_format in ("half", "float", "double") else "srgb")
+    transfer = space or ("linear" if source.pixel_format in ("half", "float", "double") else "srgb")
     sink = open_sink(job.output, ds.width, ds.height, source.fps, crf=job.crf, plate_format=source.pixel_format,
                      codec=job.codec, space=transfer)
     stats = composite_video(comp, source, stage, sink, offset=job.offset, transfer=transfer,
@@ -652,8 +652,8 @@ def calibrate_gain(calib, probe, *, intensity=1.0, output=None):
         raise InputError(probe, "no light detected in the first frame")
     if len(points) > 1:
         log.warning("%s: %d lights detected; the brightest is taken as the known one", probe, len(points))
-    bright = max(points, key=lambda d: float(d.intensity @ np.array([0.2126, 0.7152, 0.0722])))
-    measured = float(bright.intensity @ np.array([0.2126, 0.7152, 0.0722]))
+    bright = max(points, key=lambda d: float(d.intensity @ LUMA))
+    measured = float(bright.intensity @ LUMA)
     if not measured > 0:
         raise InputError(probe, "the detected light has no intensity")
     if bright.saturated:
