@@ -60,6 +60,13 @@ def _probe_options(p):
                         "written by 'vidcomp calibrate-gain'; compositing refuses a probe with neither)")
 
 
+def _lens_update_options(p):
+    """LENS.yaml, --probe and -o: shared by the commands that measure something of a lens file from a probe."""
+    p.add_argument("calib", metavar="LENS.yaml")
+    p.add_argument("--probe", required=True, metavar="PROBE", help="probe image, sequence or video")
+    p.add_argument("-o", "--output", metavar="OUT.yaml", help="default: update LENS.yaml in place")
+
+
 def _build_parser():
     p = _Parser(prog="vidcomp", description="Image-based relighting and video compositing "
                                             "(Koudelka et al., CVPR 2001).")
@@ -171,13 +178,11 @@ def _build_parser():
                                     "directions, match them, and fit the rotation probe -> scene (Kabsch). KNOWN "
                                     "is a lights.jsonl (docs/formats.md 3.2) with, per probe frame, the true lights: "
                                     "'directional' (direction from the object) or 'point' (with --center).")
-    co.add_argument("calib", metavar="LENS.yaml")
-    co.add_argument("--probe", required=True, metavar="PROBE", help="probe image, sequence or video")
+    _lens_update_options(co)
     co.add_argument("--known", required=True, metavar="KNOWN.jsonl")
     co.add_argument("--center", type=float, nargs=3, metavar=("X", "Y", "Z"),
                     help="the object's centre (scene frame, metres) for point lights in KNOWN")
     co.add_argument("--probe-color", default="srgb", choices=("srgb", "linear"))
-    co.add_argument("-o", "--output", metavar="OUT.yaml", help="default: update LENS.yaml in place")
     co.set_defaults(func=_cmd_orientation)
 
     cg = sub.add_parser("calibrate-gain", help="store the probe gain in a lens file from a light of known intensity",
@@ -185,10 +190,8 @@ def _build_parser():
                                     "light of known intensity (in dataset-light units as it lights the object: a "
                                     "dataset light seen from the object's place is 1), and store gain = intensity / "
                                     "detected intensity in the lens file. Compositing with --probe uses it.")
-    cg.add_argument("calib", metavar="LENS.yaml")
-    cg.add_argument("--probe", required=True, metavar="PROBE", help="probe image, sequence or video")
+    _lens_update_options(cg)
     cg.add_argument("--intensity", type=float, default=1.0, help="the light's intensity (default 1)")
-    cg.add_argument("-o", "--output", metavar="OUT.yaml", help="default: update LENS.yaml in place")
     cg.set_defaults(func=_cmd_calibrate_gain)
 
     d = sub.add_parser("demo", help="composite the shipped sample (samples/statue) into demo.mp4",
