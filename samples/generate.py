@@ -41,6 +41,8 @@ from vidcomp.synthetic import angles_to_dirs  # noqa: E402
 UNIT_INTENSITY = 1.5          # Mitsuba radiant intensity of one dataset light (W/sr)
 CENTER = np.array([0.0, 0.05, 1.0])
 RADIUS = 0.6
+INNER_RADIUS = 0.35   # the inner dataset's light sphere (vidcomp depth recovers the depth map from the two)
+INNER_STEP = 15.0     # its sampling step, degrees (coarser than the outer's: fewer, nearer lights)
 HOLE = (-30.0, -6.0, 40.0, 60.0)  # azimuth, elevation ranges (deg) left unsampled
 
 
@@ -153,13 +155,13 @@ def geometry(width, height, with_object=True):
     return depth, mask
 
 
-def light_grid(step):
+def light_grid(step, radius=RADIUS):
     a = np.arange(-90 + step / 2, 90, step)
     e = np.arange(step / 2, 90, step)
     aa, ee = (x.ravel() for x in np.meshgrid(a, e))
     a0, a1, e0, e1 = HOLE
     keep = ~((aa > a0) & (aa < a1) & (ee > e0) & (ee < e1))
-    return CENTER + RADIUS * angles_to_dirs(aa[keep], ee[keep])
+    return CENTER + radius * angles_to_dirs(aa[keep], ee[keep])
 
 
 def novel_lights(step):
@@ -181,14 +183,14 @@ def novel_lights(step):
 
 
 def write_dataset(root, width, height, positions, images_fn, *, depth=None, mask=None, background=None,
-                  progress=True):
+                  progress=True, radius=RADIUS):
     root.mkdir(parents=True, exist_ok=True)
     (root / "lights").mkdir(exist_ok=True)
     _, K = camera(width, height)
     lights = []
     for i, p in enumerate(positions):
         name = f"lights/{i:04d}.exr"
-        write_image(root / name, images_fn(p, i))
+        write_image(root / name, images_fn(p, i), pixel_format="half")
         lights.append({"image": name, "position": [round(float(x), 6) for x in p]})
         if progress:
             print(f"\r{root.name}: {i + 1}/{len(positions)}", end="", flush=True, file=sys.stderr)
@@ -197,7 +199,7 @@ def write_dataset(root, width, height, positions, images_fn, *, depth=None, mask
     doc = {"format": "vidcomp.dataset/1", "width": width, "height": height,
            "intrinsics": {"fx": K[0, 0], "fy": K[1, 1], "cx": K[0, 2], "cy": K[1, 2]},
            "color": "linear",
-           "light_surface": {"kind": "sphere", "center": CENTER.tolist(), "radius": RADIUS},
+           "light_surface": {"kind": "sphere", "center": CENTER.tolist(), "radius": radius},
            "lights": lights}
     if depth is not None:
         write_image(root / "depth.exr", np.nan_to_num(depth, nan=0.0), pixel_format="float")
@@ -208,6 +210,16 @@ def write_dataset(root, width, height, positions, images_fn, *, depth=None, mask
     if background is not None:
         doc["background"] = background
     (root / "dataset.json").write_text(json.dumps(doc, indent=1))
+
+
+def write_inner(out, width, height, spp, mask):
+    """inner/: the object under lights on the inner sphere (no depth map: ``vidcomp depth dataset inner``
+    recovers it; the truth is dataset/depth.exr).  Its own noise seeds (10000 + i)."""
+    obj = base_scene(width, height, spp)
+    write_dataset(out / "inner", width, height, light_grid(INNER_STEP, INNER_RADIUS),
+                  lambda p, i: render(obj, [{"type": "point", "position": p.tolist(), "intensity": 1.0}],
+                                      seed=10000 + i),
+                  mask=mask, radius=INNER_RADIUS)
 
 
 def video_lights(n):
@@ -346,10 +358,15 @@ def main(argv=None):
     ap.add_argument("--video-frames", type=int, default=24, help="frames of the compositing video (0: none)")
     ap.add_argument("--environment-only", action="store_true",
                     help="only (re)write the environment truth of the existing sample at --output")
+    ap.add_argument("--inner-only", action="store_true",
+                    help="only (re)write the inner dataset of the existing sample at --output")
     args = ap.parse_args(argv)
     out = Path(args.output)
     if args.environment_only:
         write_environment_truth(out, args.width, args.height, args.truth_spp)
+        return
+    if args.inner_only:
+        write_inner(out, args.width, args.height, args.spp, geometry(args.width, args.height)[1])
         return
     if out.exists():
         shutil.rmtree(out)
@@ -366,6 +383,7 @@ def main(argv=None):
                   depth=depth, mask=mask, background="../background")
     write_dataset(out / "background", w, h, positions, lambda p, i: render(bg, [unit(p)], seed=i),
                   depth=geometry(w, h, with_object=False)[0])
+    write_inner(out, w, h, args.spp, mask)
     (out / "truth").mkdir()
     truth_scene = base_scene(w, h, args.truth_spp)
     for name, lights in novel_lights(args.step).items():
@@ -379,7 +397,8 @@ def main(argv=None):
     meta = {"generator": "samples/generate.py", "video_frames": args.video_frames,
             "probe": {"calib": "calib/statue_probe.yaml", "exposure": PROBE_EXPOSURE,
                       "probe_gain": 1.0 / PROBE_EXPOSURE}, "step_deg": args.step, "spp": args.spp,
-            "truth_spp": args.truth_spp, "unit_intensity": UNIT_INTENSITY, "hole_deg": HOLE}
+            "truth_spp": args.truth_spp, "unit_intensity": UNIT_INTENSITY, "hole_deg": HOLE,
+            "inner": {"radius": INNER_RADIUS, "step_deg": INNER_STEP}}
     (out / "sample.json").write_text(json.dumps(meta, indent=1))
 
 

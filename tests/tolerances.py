@@ -291,3 +291,23 @@ PROBE_INDEPENDENT_MAX_DEG = 0.1
 # (pairs_omnidir), was 1.17 and 0.36 with a Gaussian fitted to each glow.  Bound 0.25: a regression to a
 # PSF-shaped model fails it.
 PROBE_INDEPENDENT_RATIO = 0.25
+
+# Depth from two light surfaces (vidcomp depth), analytic sphere before a wall: outer lights every
+# 9 degrees at 0.6 m, inner every 15 degrees at 0.35 m, exact images.  The depth signal is weak
+# (the log ratio of prediction to image moves ~1 % per centimetre), so the barycentric
+# interpolation of the outer images over 9-degree facets (biased by ~0.1 % inside a facet) and
+# the 5x5 window over the sphere's curvature leave millimetres.  Measured, Lambert / Phong:
+# coverage 0.865 / 0.865, median 2.29 / 2.58 mm, 95th percentile 11.0 / 11.1 mm, in-range wall
+# pixels 95th percentile 9.4 mm.  Bounds ~30 % above.
+DEPTH_ANALYTIC_COVERAGE = 0.8
+DEPTH_ANALYTIC_MEDIAN_MM = 3.5
+DEPTH_ANALYTIC_P95_MM = 15.0
+# The rendered sample (12-degree outer and 15-degree inner sampling, 48 spp, a gold anisotropic
+# sphere whose highlights the outer facets do not resolve, interreflections): measured coverage
+# 0.256 at the default confidence, median 3.66 mm, 95th percentile 8.96 mm.  Its near-light
+# truths relit with the recovered depth (filled) against the renderer's depth: 1.131, 0.992, 0.987
+# times the error.  Bounds with margin for a regenerated sample's noise.
+DEPTH_SAMPLE_COVERAGE = 0.18
+DEPTH_SAMPLE_MEDIAN_MM = 6.0
+DEPTH_SAMPLE_P95_MM = 15.0
+DEPTH_SAMPLE_RELIT_RATIO = 1.25

@@ -19,6 +19,7 @@ from .colour import TRANSFER_FUNCTIONS
 from .errors import InputError
 from .io.video import CODECS
 from .relight import AUTO_TOLERANCE, METHODS
+from .shape import MIN_CONFIDENCE
 
 __all__ = ["main"]
 
@@ -231,6 +232,27 @@ def _build_parser():
                     help="stored value at which samples clip: auto (default: the largest code of 8/16-bit "
                          "images, none for float), none, or a number")
     im.set_defaults(func=_cmd_import)
+
+    dp = sub.add_parser("depth", help="the depth map from two datasets of the object, lights on two surfaces",
+                        description="Per pixel, the depth along its ray at which the outer dataset, relit under "
+                                    "the inner dataset's lights by the depth method, reproduces the inner images "
+                                    "(Magda et al., ICCV 2001): whatever the BRDF, the two differ there only by the "
+                                    "inverse square. Pixels the data cannot constrain are left empty (NaN).")
+    dp.add_argument("outer", metavar="OUTER", help="dataset with the light on the outer surface")
+    dp.add_argument("inner", metavar="INNER", help="dataset of the same object and camera, the light on a surface "
+                                                   "inside the outer one")
+    dp.add_argument("-o", "--output", required=True, metavar="DEPTH.exr", help="z-depth, metres (float EXR)")
+    dp.add_argument("--range", metavar="ZMIN,ZMAX", help="depths searched, metres (default: each ray's stretch "
+                                                          "inside the inner light sphere)")
+    dp.add_argument("--confidence", metavar="CONF.exr", help="also write each pixel's confidence (0 to 1)")
+    dp.add_argument("--min-confidence", type=float, default=MIN_CONFIDENCE, metavar="C",
+                    help=f"pixels less sure than this are left empty (default {MIN_CONFIDENCE:g})")
+    dp.add_argument("--fill", action="store_true",
+                    help="fill the empty pixels of the outer dataset's mask from their neighbours (for relighting: "
+                         "the depth method relights a pixel without depth with fixed-distance weights)")
+    dp.add_argument("--write-into", metavar="DATASET", help="also store the depth map as this dataset's depth "
+                                                            "(usually OUTER)")
+    dp.set_defaults(func=_cmd_depth)
     return p
 
 
@@ -355,6 +377,28 @@ def _cmd_pack(args):
         k = int(m.group(1))
     pipeline.pack(args.dataset, bits=args.bits, compress=k)
     return 0
+
+
+def _cmd_depth(args):
+    if not (0.0 <= args.min_confidence <= 1.0):
+        raise InputError("--min-confidence", f"must be between 0 and 1, got {args.min_confidence}")
+    pipeline.depth_map(args.outer, args.inner, args.output, z_range=_depth_range(args.range),
+                       confidence=args.confidence, write_into=args.write_into, min_confidence=args.min_confidence,
+                       fill=args.fill)
+    return 0
+
+
+def _depth_range(text):
+    """--range ZMIN,ZMAX (metres, 0 < ZMIN < ZMAX) as a pair, or None."""
+    if text is None:
+        return None
+    try:
+        lo, hi = (float(x) for x in text.split(","))
+    except ValueError:
+        lo = hi = float("nan")
+    if not (0 < lo < hi < 1e6):
+        raise InputError("--range", f"must be ZMIN,ZMAX in metres with 0 < ZMIN < ZMAX, got {text!r}")
+    return lo, hi
 
 
 def _cmd_import(args):

@@ -40,6 +40,7 @@ from .dataset import decode_stack, load_dataset, match_background, pack_compress
 from .dataset.importer import import_capture
 from .errors import InputError
 from .io.images import WRITE_FORMATS, atomic_path, check_output, read_image, write_image
+from .io.jsonfile import read_json
 from .io.ocio import OWN as OWN_TRANSFERS
 from .io.ocio import from_working, resolve_space, to_working
 from .io.sequence import find_frames, parse_pattern
@@ -54,6 +55,7 @@ from .relight.lightset import refuse_point_lights
 from .relight.rbf import rbf_model
 from .relight.validate import method_errors
 from .shadow import active_region, estimate_noise, shadow_ratio
+from .shape import MIN_CONFIDENCE, check_pair, fill_depth, recover_depth
 
 __all__ = ["import_dataset", "PlacedLights", "calibrate_gain", "Compositor", "CompositeJob", "composite",
            "composite_video", "RunStats", "relight_image", "detect_lights", "lights_source", "calibrate_lens",
@@ -586,9 +588,9 @@ def calibrate_orientation(calib, probe, known, *, output=None, center=None, colo
 
 
 @contextlib.contextmanager
-def _image_bar(what):
+def _image_bar(what, unit="image"):
     """A progress callback ``(done, total)`` drawing a bar on a terminal (nothing when stderr is not one)."""
-    bar = tqdm(unit="image", desc=what, file=sys.stderr, leave=False, disable=not sys.stderr.isatty())
+    bar = tqdm(unit=unit, desc=what, file=sys.stderr, leave=False, disable=not sys.stderr.isatty())
 
     def update(done, total):
         bar.total = total
@@ -629,6 +631,69 @@ def import_dataset(src, output, *, mask=None, intensities=None, saturation="auto
     log.info("%s: %d distant lights, %dx%d, %s, %d clipped samples%s", out, len(ds.positions), ds.width,
              ds.height, ds.color, clipped, ", with mask" if ds.mask is not None else "")
     return out
+
+
+def depth_map(outer, inner, output, *, z_range=None, confidence=None, write_into=None,
+              min_confidence=MIN_CONFIDENCE, fill=False):
+    """``vidcomp depth``: the depth map at which two datasets of one object agree (:mod:`vidcomp.shape`).
+
+    Writes ``output`` (single-channel float EXR, NaN where the data do not constrain a pixel), the
+    confidence image when asked, and with ``write_into`` (a dataset directory of the same size) stores
+    the depth as that dataset's ``depth`` (docs/formats.md 2).  ``fill``: the empty pixels of the outer
+    dataset's mask (of the searched pixels without one) are filled from their neighbours
+    (:func:`vidcomp.shape.fill_depth`; their confidence stays what it was), for relighting.
+    Returns the :class:`DepthResult` (its depth filled when asked).
+    """
+    targets = [Path(output)] + ([Path(confidence)] if confidence else [])
+    for path in targets:
+        if path.suffix.lower() not in (".exr", ".tif", ".tiff"):
+            raise InputError(path, "must be .exr or .tif (float depth and confidence)")
+        check_output(path)
+    o = load_dataset(outer)
+    i = load_dataset(inner)
+    check_pair(o, i)
+    target = None
+    if write_into is not None:
+        target = load_dataset(write_into, images=False)
+        if (target.width, target.height) != (o.width, o.height):
+            raise InputError(target.root / "dataset.json", f"is {target.width}x{target.height}, the depth map "
+                                                           f"{o.width}x{o.height}")
+        if target.distant:
+            raise InputError(target.root / "dataset.json", "a distant-light dataset has no use for a depth map")
+    with _image_bar("depth", unit="depth map") as bar:
+        res = recover_depth(o, i, z_range=z_range, min_confidence=min_confidence, progress=bar)
+    found = np.isfinite(res.depth)
+    if fill:
+        region = o.mask if o.mask is not None else np.isfinite(res.residual)
+        res.depth = fill_depth(res.depth, region)
+    write_image(output, res.depth[..., None], pixel_format="float", allow_nan=True)
+    if confidence:
+        write_image(confidence, res.confidence[..., None], pixel_format="float")
+    where = o.mask if o.mask is not None else np.ones(found.shape, bool)
+    log.info("%s: depth found for %d of %d pixels (%.1f%% of the %s)%s; %d lights outer, %d inner, %d depth "
+             "maps evaluated in %.1f s", output, int(found.sum()), found.size,
+             100 * found[where].mean() if where.any() else 0.0, "object mask" if o.mask is not None else "image",
+             f", {int(np.isfinite(res.depth).sum() - found.sum())} more filled" if fill else "",
+             len(o.positions), len(i.positions), res.evaluations, res.seconds)
+    if not fill and (~found & where).any():
+        log.info("%s: %d pixels of the %s are empty; the depth method relights them with fixed-distance "
+                 "weights (--fill interpolates them from their neighbours)", output, int((~found & where).sum()),
+                 "object mask" if o.mask is not None else "image")
+    if target is not None:
+        store_depth(target.root, res.depth)
+    return res
+
+
+def store_depth(root, depth):
+    """Write ``depth`` as the dataset's ``depth.exr`` and name it in its dataset.json (both atomically)."""
+    root = Path(root)
+    jpath = root / "dataset.json"
+    doc = read_json(jpath)
+    write_image(root / "depth.exr", np.nan_to_num(depth, nan=0.0)[..., None].astype(np.float32), pixel_format="float")
+    doc["depth"] = "depth.exr"
+    with atomic_path(jpath) as tmp:
+        tmp.write_text(json.dumps(doc, indent=1) + "\n")
+    log.info("%s: depth stored as depth.exr", jpath)
 
 
 def calibrate_gain(calib, probe, *, intensity=1.0, output=None):

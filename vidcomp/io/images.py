@@ -145,7 +145,7 @@ def atomic_path(path):
 
 
 def write_image(path, image, *, pixel_format: str | None = None, transfer: str | None = None,
-                chromaticities=None) -> None:
+                chromaticities=None, allow_nan: bool = False) -> None:
     """Write a linear image atomically; the extension picks the file format.
 
     Parameters
@@ -161,6 +161,8 @@ def write_image(path, image, *, pixel_format: str | None = None, transfer: str |
         Override the transfer function written.
     chromaticities : 8 floats, optional
         EXR only: the primaries and white the values are in (OpenEXR's ``chromaticities``).
+    allow_nan : bool
+        Float formats only: NaN marks empty pixels (a depth map's, docs/formats.md 1); inf is still an error.
     """
     path = Path(path)
     ext = path.suffix.lower()
@@ -172,7 +174,7 @@ def write_image(path, image, *, pixel_format: str | None = None, transfer: str |
     img = np.asarray(image, dtype=np.float32)
     if img.ndim == 2:
         img = img[:, :, None]
-    if not np.all(np.isfinite(img)):
+    if not np.all(np.isfinite(img) | (allow_nan and fmt in ("half", "float") and np.isnan(img))):
         raise ValueError(f"{path}: refusing to write non-finite pixel values")
     if tf == "srgb":
         img = eotf_inverse_sRGB(img)

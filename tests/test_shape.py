@@ -1,0 +1,187 @@
+"""Depth from two light surfaces (vidcomp.shape, ``vidcomp depth``) against exact and rendered depth."""
+
+import dataclasses
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import SAMPLE, write_dataset_dir
+from tolerances import (DEPTH_ANALYTIC_COVERAGE, DEPTH_ANALYTIC_MEDIAN_MM, DEPTH_ANALYTIC_P95_MM,
+                        DEPTH_SAMPLE_COVERAGE, DEPTH_SAMPLE_MEDIAN_MM, DEPTH_SAMPLE_P95_MM,
+                        DEPTH_SAMPLE_RELIT_RATIO)
+
+from vidcomp import read_image
+from vidcomp.cli import main
+from vidcomp.colour import srgb8_levels
+from vidcomp.dataset import load_dataset
+from vidcomp.dataset.format import Dataset
+from vidcomp.lights import PointLight, load_lights
+from vidcomp.relight import relight
+from vidcomp.shape import check_pair, fill_depth, recover_depth
+from vidcomp.synthetic import AnalyticScene, make_dataset, quarter_sphere_directions
+
+INNER_RADIUS = 0.35
+
+
+def _pair(brdf, *, width=160, height=120):
+    """Outer (9 degrees, 0.6 m) and inner (15 degrees, 0.35 m) datasets of the analytic scene, no depth;
+    both in the same light unit (the scene's: a unit light at 0.6 m)."""
+    scene = AnalyticScene(width=width, height=height, f=220.0 * width / 160, brdf=brdf)
+    outer = make_dataset(scene, quarter_sphere_directions(9.0), with_depth=False)
+    pos = scene.center + INNER_RADIUS * quarter_sphere_directions(15.0)
+    images = np.stack([scene.radiance(PointLight(p, np.ones(1))) for p in pos])
+    depth, _, on = scene.geometry()
+    inner = Dataset(Path("<inner>"), width, height, scene.K, scene.center, INNER_RADIUS, False, pos, images,
+                    None, on, None, [])
+    return scene, outer, inner, depth, on
+
+
+def _in_range(scene, depth):
+    """Pixels whose true point lies inside the searched range (the inner sphere, shrunk 2 %)."""
+    h, w = depth.shape
+    u, v = np.meshgrid(np.arange(w), np.arange(h))
+    pts = np.stack([(u - scene.K[0, 2]) / scene.f, (v - scene.K[1, 2]) / scene.f, np.ones_like(u, float)], -1)
+    pts = pts * depth[..., None]
+    return np.linalg.norm(pts - scene.center, axis=-1) < INNER_RADIUS * 0.98
+
+
+@pytest.mark.parametrize("brdf", ["lambert", "phong"])
+def test_analytic_sphere_before_a_wall(brdf):
+    scene, outer, inner, truth, on = _pair(brdf)
+    res = recover_depth(outer, inner)
+    err = np.abs(res.depth - truth) * 1000
+    found = np.isfinite(res.depth)
+    assert found[on].mean() >= DEPTH_ANALYTIC_COVERAGE
+    assert np.median(err[on & found]) <= DEPTH_ANALYTIC_MEDIAN_MM
+    assert np.percentile(err[on & found], 95) <= DEPTH_ANALYTIC_P95_MM
+    # the wall: where its point is inside the searched range it is found as well as the sphere; where it
+    # is not, a pixel is left empty, but for a few just past the range's end, found short and unsure
+    # (measured: 5 of 19,200 pixels, confidence 0.31-0.37)
+    wall = ~on & found & _in_range(scene, truth)
+    assert wall.any() and np.percentile(err[wall], 95) <= DEPTH_ANALYTIC_P95_MM
+    guessed = found & ~_in_range(scene, truth)
+    assert guessed.sum() <= 10 and np.all(res.confidence[guessed] < 0.5)
+    assert np.all((res.confidence >= 0) & (res.confidence <= 1))
+    assert np.all(res.samples[found] >= 8)
+
+
+def test_clipped_samples_are_never_compared():
+    """A block whose inner samples are all clipped has nothing to compare: it is left empty, the rest found."""
+    _, outer, inner, truth, on = _pair("lambert", width=96, height=72)
+    clipped = np.zeros((len(inner.positions),) + truth.shape, bool)
+    clipped[:, 30:40, 40:50] = True
+    res = recover_depth(outer, dataclasses.replace(inner, clipped=clipped))
+    assert np.isnan(res.depth[30:40, 40:50]).all()
+    assert np.isfinite(res.depth[on & ~clipped[0]]).mean() >= DEPTH_ANALYTIC_COVERAGE
+
+
+def test_fill_depth_interpolates_inside_the_region_only():
+    depth = np.full((20, 20), np.nan, np.float32)
+    depth[:, :10] = 1.0
+    depth[:, 10:] = 2.0
+    depth[8:12, 8:12] = np.nan
+    region = np.zeros((20, 20), bool)
+    region[5:15, 5:15] = True
+    out = fill_depth(depth, region)
+    assert np.isfinite(out[region]).all()
+    assert np.all((out[8:12, 8:12] >= 1.0) & (out[8:12, 8:12] <= 2.0))
+    assert out[9, 8] < out[9, 11]  # nearer the 1 m side, nearer 1 m
+    np.testing.assert_array_equal(out[~region], np.where(np.isfinite(depth[~region]), depth[~region], np.nan))
+
+
+@pytest.fixture(scope="module")
+def sample_depth():
+    outer = load_dataset(SAMPLE / "dataset")
+    inner = load_dataset(SAMPLE / "inner")
+    res = recover_depth(dataclasses.replace(outer, depth=None), inner)
+    return outer, res
+
+
+def test_sample_against_the_renderers_depth(sample_depth):
+    outer, res = sample_depth
+    m = outer.mask
+    found = np.isfinite(res.depth) & m
+    err = np.abs(res.depth - outer.depth)[found] * 1000
+    assert found.sum() / m.sum() >= DEPTH_SAMPLE_COVERAGE
+    assert np.median(err) <= DEPTH_SAMPLE_MEDIAN_MM
+    assert np.percentile(err, 95) <= DEPTH_SAMPLE_P95_MM
+
+
+@pytest.mark.parametrize("case", ["near_0", "near_1", "near_2"])
+def test_sample_near_lights_relit_with_the_recovered_depth(sample_depth, case):
+    outer, res = sample_depth
+    m = outer.mask
+    lights = load_lights(SAMPLE / "truth" / f"{case}.json")
+    truth = srgb8_levels(read_image(SAMPLE / "truth" / f"{case}.exr"), m)
+
+    def error(ds, method="depth"):
+        return float(np.abs(srgb8_levels(relight(ds, lights, method=method), m) - truth).mean())
+
+    with_true = error(outer)
+    recovered = error(dataclasses.replace(outer, depth=fill_depth(res.depth, m)))
+    assert recovered <= DEPTH_SAMPLE_RELIT_RATIO * with_true
+    assert recovered < error(outer, "barycentric")  # the reason to recover depth at all
+
+
+def _write_pair(tmp_path, **inner_changes):
+    _, outer, inner, _, _ = _pair("lambert", width=48, height=36)
+    inner = dataclasses.replace(inner, **inner_changes)
+    write_dataset_dir(tmp_path / "outer", outer)
+    write_dataset_dir(tmp_path / "inner", inner)
+    return tmp_path / "outer", tmp_path / "inner"
+
+
+def test_cli_writes_depth_confidence_and_into_the_dataset(tmp_path):
+    outer, inner = _write_pair(tmp_path)
+    out, conf = tmp_path / "depth.exr", tmp_path / "conf.exr"
+    assert main(["-q", "depth", str(outer), str(inner), "-o", str(out), "--confidence", str(conf),
+                 "--write-into", str(outer)]) == 0
+    depth = read_image(out)[..., 0]
+    c = read_image(conf)[..., 0]
+    assert depth.shape == (36, 48) and np.isnan(depth).any() and np.isfinite(depth).any()
+    assert np.all((c >= 0) & (c <= 1))
+    doc = json.loads((outer / "dataset.json").read_text())
+    assert doc["depth"] == "depth.exr"
+    stored = load_dataset(outer, images=False).depth
+    np.testing.assert_array_equal(np.isfinite(stored), np.isfinite(depth))
+    # --range replaces the searched stretch: a range the object is not in finds nothing
+    assert main(["-q", "depth", str(outer), str(inner), "-o", str(out), "--range", "0.1,0.3"]) == 0
+    assert np.isnan(read_image(out)).all()
+
+
+def _refused(capsys, args, *needles):
+    assert main(["-q", "depth", *map(str, args)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err
+    for needle in needles:
+        assert needle in err
+    return err
+
+
+def test_cli_refuses_pairs_it_cannot_use(tmp_path, capsys):
+    outer, inner = _write_pair(tmp_path)
+    out = tmp_path / "d.exr"
+    _refused(capsys, [inner, outer, "-o", out], str(outer / "dataset.json"), "inside the outer")
+    other = tmp_path / "other"
+    shutil.copytree(inner, other)
+    doc = json.loads((other / "dataset.json").read_text())
+    doc["intrinsics"]["fx"] *= 1.1
+    (other / "dataset.json").write_text(json.dumps(doc))
+    _refused(capsys, [outer, other, "-o", out], str(other / "dataset.json"), "intrinsics")
+    doc["intrinsics"]["fx"] /= 1.1
+    doc["lights"] = doc["lights"][:5]
+    (other / "dataset.json").write_text(json.dumps(doc))
+    _refused(capsys, [outer, other, "-o", out], str(other / "dataset.json"), "5 lights")
+    _refused(capsys, [outer, inner, "-o", tmp_path / "d.png"], "d.png")
+    _refused(capsys, [outer, inner, "-o", out, "--range", "2,1"], "--range")
+    _refused(capsys, [outer, inner, "-o", tmp_path / "missing" / "d.exr"], "does not exist")
+    assert not out.exists()
+
+
+def test_cli_refuses_different_sizes(tmp_path, capsys):
+    outer, _ = _write_pair(tmp_path)
+    _, _, small, _, _ = _pair("lambert", width=40, height=30)
+    write_dataset_dir(tmp_path / "small", small)
+    _refused(capsys, [outer, tmp_path / "small", "-o", tmp_path / "d.exr"], "40x30", "one camera")

@@ -1,0 +1,415 @@
+"""Depth from two illumination datasets of one object: the light moved over an outer and an inner surface.
+
+Seen from a surface point P, an inner light L_k lies on a ray from P that
+goes on to meet the outer light surface.  A light anywhere on that ray
+lights P from the same direction, so whatever the BRDF, its image at P
+differs only by the inverse square of its distance.  The relighting
+engine's depth method (:mod:`vidcomp.relight.kernels`: the ray from P
+through the light, the flat triangulated light surface, the barycentric
+weights and the ``|P - L_s|^2 / |P - L|^2`` factors) predicts the outer
+dataset's image under L_k at P; at P's true depth the prediction equals
+the inner dataset's image k, shadows included, and away from it the
+directions and distances no longer match.  Each pixel's depth is the z on
+its ray where the two agree best.
+
+The comparison
+    A sample is one inner light at one pixel, compared when its luminance
+    is at least ``DARK_FRACTION`` of the pixel's brightest (dimmer light is
+    mostly from other surfaces, which does not scale with P's distance) and
+    not clipped.  Its mismatch is ``r = log(pred) - log(obs)`` (pred floored
+    at that level, so light where the outer dataset predicts shadow counts
+    fully), its cost ``min(r^2, TRUNCATION^2)`` (a highlight the outer
+    triangles interpolate badly, or one the pixel's footprint averages
+    differently under a nearer light, costs no more than a small
+    mismatch), weighted by its share of the pixel's brightest.  Rays that
+    leave the outer surface's sampled region are not compared.
+The search
+    The depth signal is weak (the log ratio moves by about 1 % per
+    centimetre), so the costs are summed over a ``WINDOW`` x ``WINDOW``
+    square of pixels on the same surface (the same side of the outer
+    dataset's mask, depths within ``DISCONTINUITY``).  ``COARSE`` depths
+    evenly over the part of each ray inside the inner light sphere (the
+    object is inside it), then ``LEVELS`` rounds of the depths a quarter
+    spacing apart within one spacing of a median-smoothed surface through
+    the best so far (so that a window's candidates lie on one local
+    surface), the spacing quartered each round, and a parabola through the
+    finest round's best three.
+What is left empty
+    A pixel is NaN when the data cannot constrain it: fewer than
+    ``MIN_SAMPLES`` samples, a best depth at an end of the searched range
+    (the surface is not there), or a confidence below ``min_confidence``.
+    The confidence is ``1 - E(z*) / E_alt``, E_alt the least mismatch at
+    least ``SEPARATION`` coarse steps from z*: near 1 for one sharp minimum,
+    0 where another depth explains the data as well.
+
+Accuracy, time and scaling are measured in bench/depth.py (docs/depth.md).
+
+References
+----------
+Magda, Kriegman, Zickler, Belhumeur, "Beyond Lambert: reconstructing
+surfaces with arbitrary BRDFs", ICCV 2001.  Koudelka, Magda, Belhumeur,
+Kriegman, "Image-based modeling and rendering of surfaces with arbitrary
+BRDFs", CVPR 2001, section 2 (the same data, relit).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from ._jit import make_jit
+from .dataset.format import Dataset, backproject
+from .errors import InputError
+from .lights import PointLight
+from .relight.kernels import depth_relight
+from .relight.lightset import light_set
+
+__all__ = ["DepthResult", "recover_depth", "check_pair", "fill_depth", "COARSE", "LEVELS", "REFINE", "MIN_CONFIDENCE"]
+
+jit = make_jit("shape.py")
+
+COARSE = 48            # depths of the coarse search along each ray
+LEVELS = 3             # refinement rounds, each a quarter of the previous spacing
+REFINE = 8             # depths per refinement round besides its centre: offsets -1, -0.75, ..., 1 spacing
+TRUNCATION = 0.15      # largest cost of one sample, as a log ratio (a factor 1.16); chosen with
+DARK_FRACTION = 0.2    # ... this (bench/depth.md): an inner sample below this fraction of the pixel's
+                       # brightest is not compared
+DARK_FLOOR = 1e-4      # ... nor one below this fraction of the inner images' 99.5th percentile
+MIN_SAMPLES = 8        # fewer comparable samples than this: the pixel is left empty
+MIN_SHARE = 0.6        # a depth is judged only where this share of the pixel's samples reach the outer region
+SEPARATION = 3         # coarse steps between the best depth and the alternatives the confidence weighs
+MIN_CONFIDENCE = 0.3   # default: pixels below this confidence are left empty
+WINDOW = 5             # pixels (a side) whose mismatches are summed: noise averages, depth is smooth
+DISCONTINUITY = 0.02   # metres: window pixels farther in depth than this are another surface
+MIN_LIGHTS = 8         # lights each dataset needs
+RANGE_MARGIN = 0.02    # the searched range stops this fraction of the inner radius inside the inner sphere
+
+
+@dataclass
+class DepthResult:
+    """What :func:`recover_depth` found.
+
+    depth : (H, W) float32, metres      z-depth (docs/formats.md 1), NaN where the data do not constrain it
+    confidence : (H, W) float32         1 - E(z*) / E_alt in [0, 1]; 0 where nothing was measured
+    residual : (H, W) float32           RMS log mismatch at the chosen depth (NaN where nothing was measured)
+    samples : (H, W) int16              samples compared at the chosen depth
+    seconds : float                     time taken
+    evaluations : int                   depth maps evaluated (each: one relight per inner light)
+    """
+    depth: np.ndarray
+    confidence: np.ndarray
+    residual: np.ndarray
+    samples: np.ndarray
+    seconds: float
+    evaluations: int
+
+
+def check_pair(outer: Dataset, inner: Dataset) -> None:
+    """Refuse a pair the method cannot use: an InputError naming the dataset and the reason."""
+    for ds, name in ((outer, "outer"), (inner, "inner")):
+        where = ds.root / "dataset.json"
+        if ds.distant:
+            raise InputError(where, f"the {name} dataset's lights are distant (directions only): depth from "
+                                    "two light surfaces needs light positions")
+        if ds.K is None:
+            raise InputError(where, f"the {name} dataset has no intrinsics: depth needs the camera's K")
+        if len(ds.positions) < MIN_LIGHTS:
+            raise InputError(where, f"the {name} dataset has {len(ds.positions)} lights; depth from two light "
+                                    f"surfaces needs at least {MIN_LIGHTS}")
+    where = inner.root / "dataset.json"
+    if (outer.width, outer.height) != (inner.width, inner.height):
+        raise InputError(where, f"is {inner.width}x{inner.height}, the outer dataset ({outer.root}) "
+                                f"{outer.width}x{outer.height}: both must come from one camera")
+    if not np.allclose(outer.K, inner.K, rtol=1e-6, atol=1e-6 * max(outer.width, outer.height)):
+        raise InputError(where, f"its intrinsics differ from the outer dataset's ({outer.root}): both must "
+                                "come from one camera")
+    far = np.linalg.norm(inner.positions - outer.center, axis=1)
+    worst = int(np.argmax(far))
+    if far[worst] >= outer.radius * (1 - 1e-6):
+        raise InputError(where, f"light {worst} lies {far[worst]:.4g} m from the outer light surface's centre, "
+                                f"not inside the outer surface (radius {outer.radius:.4g} m): the inner "
+                                "surface must lie inside the outer one")
+    if inner.radius >= outer.radius:
+        raise InputError(where, f"its light surface (radius {inner.radius:.4g} m) is not inside the outer "
+                                f"one (radius {outer.radius:.4g} m)")
+
+
+def recover_depth(outer: Dataset, inner: Dataset, *, z_range=None, min_confidence: float = MIN_CONFIDENCE,
+                  coarse: int = COARSE, levels: int = LEVELS, window: int = WINDOW, progress=None) -> DepthResult:
+    """Per-pixel depth at which ``outer`` relit under ``inner``'s lights reproduces ``inner``'s images.
+
+    Parameters
+    ----------
+    outer, inner : Dataset
+        One object, one camera; the inner light surface inside the outer one
+        (:func:`check_pair`).  Both in one intensity unit (one light source).
+    z_range : (zmin, zmax) metres, optional
+        Depths searched; by default each ray's stretch inside the inner light sphere.
+    min_confidence : float
+        Pixels less sure than this are left empty.
+    coarse, levels : int
+        The coarse search's depths and the refinement rounds.
+    window : int, odd
+        Side of the square of pixels whose mismatches are summed (on one surface: the same side of the
+        outer dataset's mask, depths within ``DISCONTINUITY``); 1 judges each pixel alone.
+    progress : callable ``(done, total)``, optional
+        Called after each depth map evaluated.
+
+    Returns
+    -------
+    DepthResult
+    """
+    t0 = time.perf_counter()
+    check_pair(outer, inner)
+    h, w = outer.height, outer.width
+    geo = outer.triangulation.geometry
+    cout = outer.channels
+    lights = [light_set(outer.triangulation, [PointLight(p, np.ones(1))], cout) for p in inner.positions]
+    logobs, weight, logfloor = _observations(inner)
+    stack = outer.images
+    if outer.clipped is not None and outer.clipped.any():  # a prediction from a clipped corner is NaN
+        stack = np.stack([outer.image(j) for j in range(len(outer.positions))])
+        stack[outer.clipped] = np.nan
+
+    z0, z1 = _search_range(outer.K, inner.center, inner.radius, h, w, z_range)
+    span = z1 - z0
+    evaluations = 0
+    total = coarse + levels * (REFINE + 1)
+    radius = window // 2
+    labels = (outer.mask.astype(np.int8) if outer.mask is not None else np.zeros((h, w), np.int8))
+
+    def evaluate(z):
+        nonlocal evaluations
+        pts = backproject(z.astype(np.float32), outer.K)
+        planar = np.ascontiguousarray(pts.transpose(2, 0, 1))
+        acc = np.zeros((h, w), np.float32)
+        wsum = np.zeros((h, w), np.float32)
+        cnt = np.zeros((h, w), np.int16)
+        for k, ls in enumerate(lights):
+            pred, flags = depth_relight(stack, pts, geo, ls, planar=planar)
+            _accumulate(pred, logobs[k], weight[k], logfloor, flags, TRUNCATION * TRUNCATION, acc, wsum, cnt)
+        evaluations += 1
+        if progress is not None:
+            progress(evaluations, total)
+        # the cost: the weighted mismatch over the window's pixels on the same surface
+        a, ws = _aggregate(acc, wsum, z, labels, radius, DISCONTINUITY)
+        return np.where(cnt >= need, a / np.maximum(ws, 1e-30), np.inf).astype(np.float32), cnt
+
+    # coarse: evenly over each ray's range; a depth is judged only where at least MIN_SHARE of the
+    # pixel's comparable samples reach the outer surface's sampled region
+    need = np.maximum(MIN_SAMPLES, np.ceil(MIN_SHARE * (weight > 0).sum(axis=0))).astype(np.int16)
+    coarse_mean = np.empty((coarse, h, w), np.float32)
+    coarse_cnt = np.empty((coarse, h, w), np.int16)
+    frac = (np.arange(coarse) + 0.5) / coarse
+    for j in range(coarse):
+        coarse_mean[j], coarse_cnt[j] = evaluate(z0 + frac[j] * span)
+    best = np.argmin(coarse_mean, axis=0)
+    e_best = np.take_along_axis(coarse_mean, best[None], 0)[0]
+    n_best = np.take_along_axis(coarse_cnt, best[None], 0)[0]
+    # the confidence: the best against the best alternative SEPARATION steps away or more
+    steps = np.arange(coarse)[:, None, None]
+    alt = np.where(np.abs(steps - best[None]) >= SEPARATION, coarse_mean, np.inf).min(axis=0)
+    measured = np.isfinite(e_best)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        confidence = np.where(measured & np.isfinite(alt) & (alt > 0), 1.0 - e_best / alt, 0.0)
+    confidence = np.clip(np.nan_to_num(confidence, nan=0.0), 0.0, 1.0).astype(np.float32)
+    at_end = (best == 0) | (best == coarse - 1)
+
+    # fine: each round evaluates the depths a quarter spacing apart within one spacing of a smoothed
+    # surface through the best so far (so a window's candidates lie on one local surface), picks each
+    # pixel's best offset by its window's cost, and quarters the spacing
+    zb = z0 + frac[best] * span
+    nb_ = n_best.copy()
+    spacing = span / coarse
+    grid = np.linspace(-1.0, 1.0, REFINE + 1)
+    for level in range(levels):
+        base = _smoothed(zb, measured, labels, radius)
+        errs = np.empty((REFINE + 1, h, w), np.float32)
+        cnts = np.empty((REFINE + 1, h, w), np.int16)
+        for i, off in enumerate(grid):
+            z = np.where(measured, base + off * spacing, np.nan)
+            errs[i], cnts[i] = evaluate(z)
+        pick = np.argmin(errs, axis=0)
+        e_best = np.take_along_axis(errs, pick[None], 0)[0]
+        nb_ = np.take_along_axis(cnts, pick[None], 0)[0]
+        zb = base + grid[pick] * spacing
+        if level < levels - 1:
+            spacing /= 4
+    # a parabola through the finest round's best and its neighbours: a sub-step correction (at most half)
+    step = spacing * (grid[1] - grid[0])
+    inner_pick = np.clip(pick, 1, REFINE - 1)
+    em = np.take_along_axis(errs, (inner_pick - 1)[None], 0)[0]
+    ep = np.take_along_axis(errs, (inner_pick + 1)[None], 0)[0]
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        curv = em + ep - 2 * e_best
+        shift = np.where(np.isfinite(curv) & (curv > 0) & (pick == inner_pick), 0.5 * (em - ep) / curv, 0.0)
+    zf = zb + np.clip(np.nan_to_num(shift), -0.5, 0.5) * step
+    eb = e_best
+
+    ok = measured & ~at_end & (confidence >= min_confidence) & (nb_ >= MIN_SAMPLES)
+    depth = np.where(ok, zf, np.nan).astype(np.float32)
+    residual = np.where(measured, np.sqrt(np.maximum(eb, 0.0)), np.nan).astype(np.float32)
+    return DepthResult(depth, confidence, residual, np.where(measured, nb_, 0).astype(np.int16),
+                       time.perf_counter() - t0, evaluations)
+
+
+def _observations(inner: Dataset):
+    """Per inner light, what its images are compared by.
+
+    Returns the log of each sample's luminance floored at the pixel's dark level (N, H, W) float32; each
+    sample's weight (N, H, W) float32: its share of the pixel's brightest sample, 0 for a dark or clipped
+    sample (never compared); and the log of the dark level (H, W) float32.  Bright samples weigh more:
+    their light is mostly direct, which the inverse-square model holds for, where light from other
+    surfaces (interreflections) does not scale with P's distance.
+    """
+    n = len(inner.positions)
+    lum = np.empty((n, inner.height, inner.width), np.float32)
+    for k in range(n):
+        lum[k] = inner.image(k).mean(axis=2)
+    lum = np.nan_to_num(lum, nan=0.0, posinf=0.0, neginf=0.0)
+    if inner.clipped is not None:
+        lum[inner.clipped] = 0.0  # never compared
+    peak = lum.max(axis=0)
+    level = float(np.percentile(lum, 99.5))
+    floor = np.maximum(DARK_FRACTION * peak, DARK_FLOOR * max(level, 1e-30)).astype(np.float32)
+    weight = np.where(lum > floor, lum / np.maximum(peak, 1e-30), 0.0).astype(np.float32)
+    logfloor = np.log(floor).astype(np.float32)
+    logobs = np.log(np.maximum(lum, floor)).astype(np.float32)
+    return logobs, weight, logfloor
+
+
+def fill_depth(depth, region) -> np.ndarray:
+    """``depth`` with its empty pixels inside ``region`` filled from the found depths of the region.
+
+    For relighting, not measurement: the depth method relights a pixel without depth with the
+    fixed-distance weights, which under a near light is far worse than a depth interpolated from
+    its neighbours.  Normalised convolution over the region's found pixels (a Gaussian of 1, 2, 4,
+    ... pixels, the narrowest that reaches a pixel fills it); pixels outside ``region`` stay as they are.
+
+    depth : (H, W) float32, NaN where empty;  region : (H, W) bool
+    """
+    out = np.array(depth, np.float32)
+    known = np.isfinite(out) & region
+    value = np.where(known, out, 0.0).astype(np.float32)
+    weight = known.astype(np.float32)
+    todo = region & ~np.isfinite(out)
+    sigma = 1.0
+    while todo.any() and known.any() and sigma <= 2 * max(out.shape):
+        v = cv2.GaussianBlur(value, (0, 0), sigma, borderType=cv2.BORDER_CONSTANT)
+        wt = cv2.GaussianBlur(weight, (0, 0), sigma, borderType=cv2.BORDER_CONSTANT)
+        reach = todo & (wt > 1e-3)
+        out[reach] = v[reach] / wt[reach]
+        todo &= ~reach
+        sigma *= 2
+    return out
+
+
+def _search_range(K, center, radius, h, w, z_range):
+    """Per pixel, the depths searched: (z0, z1) (H, W) float64; NaN where the ray misses the inner sphere.
+
+    ``z_range`` (zmin, zmax) replaces the default, each ray's stretch inside the inner light sphere
+    (shrunk by ``RANGE_MARGIN``), for every pixel.
+    """
+    if z_range is not None:
+        return np.full((h, w), float(z_range[0])), np.full((h, w), float(z_range[1]))
+    u, v = np.meshgrid(np.arange(w, dtype=np.float64), np.arange(h, dtype=np.float64))
+    ray = np.stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], np.ones_like(u)], axis=-1)
+    r = radius * (1 - RANGE_MARGIN)  # |z ray - c|^2 = r^2, a quadratic in z
+    a = np.sum(ray * ray, axis=-1)
+    b = -2.0 * ray @ np.asarray(center, np.float64)
+    c = float(np.dot(center, center)) - r * r
+    disc = b * b - 4 * a * c
+    root = np.sqrt(np.where(disc > 0, disc, np.nan))
+    z0 = np.maximum((-b - root) / (2 * a), 1e-6)
+    z1 = (-b + root) / (2 * a)
+    empty = ~(z1 > z0)
+    return np.where(empty, np.nan, z0), np.where(empty, np.nan, z1)
+
+
+def _smoothed(z, measured, labels, radius):
+    """``z`` median-filtered over its window's pixels of the same surface (NaN where not ``measured``)."""
+    out = np.empty_like(z, dtype=np.float64)
+    _median(np.where(measured, z, np.nan).astype(np.float64), labels, radius, DISCONTINUITY, out)
+    return out
+
+
+@jit
+def _median(z, labels, radius, gap, out):
+    """Per pixel the median of ``z`` over the window's finite pixels of its label within ``gap`` of it."""
+    h, w = z.shape
+    buf = np.empty((2 * radius + 1) ** 2)
+    for y in range(h):
+        for x in range(w):
+            c = z[y, x]
+            if c != c:
+                out[y, x] = c
+                continue
+            n = 0
+            for yy in range(max(0, y - radius), min(h, y + radius + 1)):
+                for xx in range(max(0, x - radius), min(w, x + radius + 1)):
+                    v = z[yy, xx]
+                    if v == v and labels[yy, xx] == labels[y, x] and abs(v - c) <= gap:
+                        buf[n] = v
+                        n += 1
+            out[y, x] = np.median(buf[:n])
+
+
+@jit
+def _aggregate(acc, cnt, z, labels, radius, gap):
+    """Window sums of ``acc`` and ``cnt`` over the pixels of the same label whose ``z`` is within ``gap``."""
+    h, w = acc.shape
+    sa = np.zeros((h, w), np.float32)
+    sn = np.zeros((h, w), np.float32)
+    for y in range(h):
+        for x in range(w):
+            c = z[y, x]
+            if c != c:
+                continue
+            a = 0.0
+            n = 0.0
+            for yy in range(max(0, y - radius), min(h, y + radius + 1)):
+                for xx in range(max(0, x - radius), min(w, x + radius + 1)):
+                    v = z[yy, xx]
+                    if labels[yy, xx] == labels[y, x] and abs(v - c) <= gap:  # NaN: False
+                        a += acc[yy, xx]
+                        n += cnt[yy, xx]
+            sa[y, x] = a
+            sn[y, x] = n
+    return sa, sn
+
+
+@jit
+def _accumulate(pred, logobs, weight, logfloor, flags, cap, acc, wsum, cnt):
+    """Add each pixel's weighted, truncated squared log mismatch of one inner light to ``acc``, its weight
+    to ``wsum``, and count it.
+
+    pred (H, W, C) float32 the outer dataset's prediction (NaN: from a clipped sample); logobs (H, W) float32;
+    weight (H, W) float32
+    (0: not compared); logfloor (H, W) float32; flags (H, W) uint8 (nonzero: the ray left the sampled
+    region, was clamped or had no depth: not compared).
+    """
+    h, w, c = pred.shape
+    for y in range(h):
+        for x in range(w):
+            wt = weight[y, x]
+            if flags[y, x] != 0 or wt == 0.0:
+                continue
+            s = 0.0
+            for ch in range(c):
+                s += pred[y, x, ch]
+            s /= c
+            if s != s:
+                continue  # a clipped corner: not compared
+            fl = logfloor[y, x]
+            lp = math.log(s) if s > 0.0 else fl
+            if lp < fl:
+                lp = fl
+            r = lp - logobs[y, x]
+            r2 = r * r
+            acc[y, x] += wt * (r2 if r2 < cap else cap)
+            wsum[y, x] += wt
+            cnt[y, x] += 1
