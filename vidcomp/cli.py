@@ -7,10 +7,13 @@ what is wrong), 1 any other failure.  Outputs are written atomically.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import logging
 import re
+import signal
 import sys
+import threading
 from pathlib import Path
 
 from . import __version__, pipeline
@@ -407,6 +410,27 @@ def _cmd_import(args):
     return 0
 
 
+@contextlib.contextmanager
+def _terminate_as_interrupt():
+    """SIGTERM (a job scheduler's stop, ``kill``) ends a command as Ctrl-C does: outputs finished or removed.
+    SIGXFSZ is ignored, so that a write past a file-size limit fails like one on a full disk."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, interrupt)
+    # past a file-size limit a write fails (and is reported, naming the file) instead of killing the process
+    xfsz = signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+        signal.signal(signal.SIGXFSZ, xfsz)
+
+
 def main(argv=None) -> int:
     parser = _build_parser()
     try:
@@ -420,7 +444,8 @@ def main(argv=None) -> int:
         parser.print_help(sys.stderr)
         return 2
     try:
-        return args.func(args) or 0
+        with _terminate_as_interrupt():
+            return args.func(args) or 0
     except InputError as exc:
         print(f"vidcomp: error: {exc}", file=sys.stderr)
         return 2

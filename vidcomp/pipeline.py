@@ -21,8 +21,11 @@ import dataclasses
 import json
 import logging
 import math
+import os
 import shutil
+import signal
 import sys
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -39,11 +42,12 @@ from .composite import composite_float, composite_fused, decode_float, feather
 from .dataset import decode_stack, load_dataset, match_background, pack_compressed, pack_dataset
 from .dataset.importer import import_capture
 from .errors import InputError
-from .io.images import WRITE_FORMATS, atomic_path, check_output, read_image, write_image
+from .io.images import (WRITE_FORMATS, atomic_path, check_output, check_written, image_complete, read_image,
+                        write_image)
 from .io.jsonfile import read_json
 from .io.ocio import OWN as OWN_TRANSFERS
 from .io.ocio import from_working, resolve_space, to_working
-from .io.sequence import find_frames, parse_pattern
+from .io.sequence import find_frames, parse_pattern, stale_temporaries
 from .io.video import Prefetcher, check_sink, is_pattern, open_sink, open_source
 from .lights import DirectionalLight, PointLight, load_lights, load_lights_jsonl
 from .probe import ProbeStage, load_lens, save_lens
@@ -256,6 +260,23 @@ class PlacedLights:
                    if isinstance(light, DirectionalLight) else light for light in lights]
 
 
+@contextlib.contextmanager
+def _interrupts_held():
+    """SIGINT and SIGTERM recorded, not raised, inside the block (main thread only); yields the list of
+    signals received."""
+    received = []
+    if threading.current_thread() is not threading.main_thread():
+        yield received
+        return
+    previous = {sig: signal.signal(sig, lambda signum, frame: received.append(signum))
+                for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield received
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+
+
 def composite_video(compositor, source, lights_per_frame, sink, *, offset=0, transfer="srgb", progress=True,
                     layers_pattern=None, done=frozenset(), frames=None):
     """The frame loop: returns :class:`RunStats`.
@@ -326,8 +347,10 @@ def composite_video(compositor, source, lights_per_frame, sink, *, offset=0, tra
         stats.interrupted = True
         ok = True  # keep what is done: the encoder is flushed below
     finally:
-        pre.close()
-        sink.close(ok=ok)
+        with _interrupts_held() as held:  # a second Ctrl-C must not cut the file's finishing short
+            pre.close()
+            sink.close(ok=ok)
+        stats.interrupted |= bool(held)
         if bar is not None:
             bar.close()
     stats.seconds = time.perf_counter() - t0
@@ -377,9 +400,9 @@ def _write_layers(path, compositor, lights, frame, out, transfer):
     spec.attribute("chromaticities", oiio.TypeDesc("float[8]"), REC709_CHROMATICITIES)
     with atomic_path(path) as tmp:
         o = oiio.ImageOutput.create(str(tmp))
-        if not (o and o.open(str(tmp), spec) and o.write_image(pix)):
-            raise OSError(f"{path}: cannot write EXR layers ({oiio.geterror()})")
-        o.close()
+        if not (o and o.open(str(tmp), spec) and o.write_image(pix) and o.close()):
+            raise InputError(path, f"cannot write EXR layers ({oiio.geterror()})")
+        check_written(tmp, path, w, h, len(names))
 
 
 @dataclass
@@ -451,13 +474,22 @@ def composite(job: CompositeJob):
     if source.frames is not None and stage.frames is not None and source.frames != stage.frames - job.offset:
         log.warning("%s has %d frames, %s lights %d (offset %d): compositing the frames both cover",
                     job.video, source.frames, job.lights, stage.frames, job.offset)
+    for pattern in [job.output, job.exr_layers]:
+        if pattern and is_pattern(pattern):
+            for path in stale_temporaries(parse_pattern(pattern)):  # a killed run's, never finished
+                with contextlib.suppress(OSError):
+                    os.unlink(path)
     done = frozenset()
     if job.resume:
+        pattern = parse_pattern(job.output)
         try:
-            done = frozenset(find_frames(parse_pattern(job.output)))
+            found = find_frames(pattern)
         except InputError:  # nothing written yet
-            done = frozenset()
-        log.info("resuming: %d frames are written already", len(done))
+            found = []
+        done = frozenset(n for n in found if image_complete(pattern.path(n), ds.width, ds.height))
+        log.info("resuming: %d frames are written already%s", len(done),
+                 f"; {len(found) - len(done)} unreadable or of another size are written again"
+                 if len(found) > len(done) else "")
     if cache_is_cold(COMPOSITING_COMPILED[0], SUPERPOSE_COMPILED[0]):
         log.info("compiling the relighting and compositing kernels for this machine: the first frame takes a "
                  "minute or two, once (later runs load them from numba's cache)")

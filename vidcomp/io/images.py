@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import resource
 import tempfile
 from pathlib import Path
 
@@ -19,7 +20,8 @@ import OpenImageIO as oiio
 from ..colour import eotf_inverse_sRGB, to_linear
 from ..errors import InputError
 
-__all__ = ["read_image", "image_size", "write_image", "atomic_path", "check_output", "MAX_PIXELS", "WRITE_FORMATS"]
+__all__ = ["read_image", "image_size", "write_image", "atomic_path", "check_output", "check_written", "image_complete",
+           "MAX_PIXELS", "WRITE_FORMATS"]
 
 _FLOAT_FORMATS = {"half", "float", "double"}
 
@@ -184,6 +186,8 @@ def write_image(path, image, *, pixel_format: str | None = None, transfer: str |
         img = np.clip(img, -65504.0, 65504.0).astype(np.float16)
     img = np.ascontiguousarray(img)
     h, w, c = img.shape
+    if ext in (".jpg", ".jpeg"):
+        _check_room(path, h * w * c + (1 << 16))
     with atomic_path(path) as tmp:
         out = oiio.ImageOutput.create(os.fspath(tmp))
         if out is None:
@@ -196,9 +200,77 @@ def write_image(path, image, *, pixel_format: str | None = None, transfer: str |
         if ext in (".jpg", ".jpeg"):
             spec.attribute("Compression", "jpeg:95")
         ok = out.open(os.fspath(tmp), spec) and out.write_image(img)
-        out.close()
+        ok = out.close() and ok
         if not ok:
-            raise OSError(f"{path}: cannot write image ({_error(out)})")
+            raise InputError(path, f"cannot write image ({_error(out)})")
+        check_written(tmp, path, w, h, c)
+
+
+def _check_room(path, nbytes) -> None:
+    """Refuse to start a file of up to ``nbytes`` where it cannot fit: libjpeg ends the process on a failed
+    write (its default error handler calls exit), so a JPEG that would fill the disk is never begun."""
+    directory = os.path.dirname(os.path.abspath(path))
+    try:
+        st = os.statvfs(directory)
+        free = st.f_bavail * st.f_frsize
+    except OSError:
+        return
+    limit = resource.getrlimit(resource.RLIMIT_FSIZE)[0]
+    if free < nbytes or (limit != resource.RLIM_INFINITY and limit < nbytes):
+        raise InputError(path, f"not enough room to write it ({min(free, limit if limit >= 0 else free)} bytes "
+                               f"free, up to {nbytes} needed)")
+
+
+def check_written(tmp, path, width, height, channels) -> None:
+    """Refuse a just-written temporary file that does not read back whole (``path`` named in the error).
+
+    An image library's writer does not always report a write that failed part way (libpng and libjpeg on
+    a full disk leave a short file and report success), so the file is decoded once before it is
+    renamed into place: a short or empty file is an InputError, never an output.
+    """
+    if not image_complete(tmp, width, height, channels):
+        raise InputError(path, "was not written completely (is the disk full?)")
+
+
+# the bytes a complete file of these formats ends with (a short file cannot): PNG's IEND chunk, JPEG's EOI
+_FILE_ENDS = {".png": b"\x00\x00\x00\x00IEND\xaeB`\x82", ".jpg": b"\xff\xd9", ".jpeg": b"\xff\xd9"}
+
+
+def image_complete(path, width, height, channels=None) -> bool:
+    """True when ``path`` is a regular file that holds a whole ``width`` x ``height`` image (of
+    ``channels`` channels, when given).
+
+    PNG and JPEG are checked by their closing bytes and header (decoding a short one makes libpng print
+    to stderr); other formats are decoded.
+    """
+    try:
+        if not os.path.isfile(path) or os.path.getsize(path) == 0:
+            return False
+        end = _FILE_ENDS.get(os.path.splitext(os.fspath(path))[1].lower())
+        if end is not None:
+            with open(path, "rb") as f:
+                f.seek(-min(len(end), os.path.getsize(path)), os.SEEK_END)
+                if f.read() != end:
+                    return False
+    except OSError:
+        return False
+    inp = oiio.ImageInput.open(os.fspath(path))
+    if inp is None:
+        _error(oiio)  # clears the message
+        return False
+    try:
+        spec = inp.spec()
+        if (spec.width, spec.height) != (width, height) or (channels is not None and spec.nchannels != channels):
+            return False
+        if end is not None:
+            return True
+        pixels = inp.read_image(0, 0, 0, spec.nchannels, "float")
+        ok = pixels is not None and not inp.has_error
+        if not ok:
+            _error(inp)
+        return ok
+    finally:
+        inp.close()
 
 
 def _error(source) -> str:

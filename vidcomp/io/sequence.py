@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 from ..errors import InputError
 
-__all__ = ["FramePattern", "parse_pattern", "is_pattern", "find_frames"]
+__all__ = ["FramePattern", "parse_pattern", "is_pattern", "find_frames", "stale_temporaries"]
 
 _TOKEN = re.compile(r"%(0?)(\d*)d|(#+)|(@+)|\$F(\d*)")
 
@@ -83,12 +83,33 @@ def is_pattern(spec) -> bool:
         return True  # a sequence name, if a bad one: parse_pattern says why where it is opened
 
 
+def _frame_rx(pattern: FramePattern, temporary: bool = False):
+    """The regular expression of the pattern's file names (group 1 the number); ``temporary``: of the
+    temporary files an atomic write of them leaves when killed (``.NAME.XXXXXXXX.ext``, io/images.py)."""
+    base = os.path.basename(pattern.prefix)
+    digits = rf"\d{{{pattern.pad},}}" if pattern.pad else r"(?:0|[1-9]\d*)"
+    stem, ext = os.path.splitext(base + "0" + pattern.suffix)
+    if temporary:
+        return re.compile(r"\." + re.escape(base) + f"({digits})" + re.escape(stem[len(base) + 1:])
+                          + r"\.[A-Za-z0-9_]{8}" + re.escape(ext) + r"\Z")
+    return re.compile(re.escape(base) + f"({digits})" + re.escape(pattern.suffix) + r"\Z")
+
+
+def stale_temporaries(pattern: FramePattern) -> list[str]:
+    """Paths of temporary frame files a killed run left beside the pattern's frames (never a frame)."""
+    directory = os.path.dirname(pattern.prefix) or "."
+    rx = _frame_rx(pattern, temporary=True)
+    try:
+        names = os.listdir(directory)
+    except OSError:
+        return []
+    return [os.path.join(directory, n) for n in sorted(names) if rx.match(n)]
+
+
 def find_frames(pattern: FramePattern) -> list[int]:
     """The frame numbers of the files the pattern names, in order (found by listing the directory)."""
     directory = os.path.dirname(pattern.prefix) or "."
-    base = os.path.basename(pattern.prefix)
-    digits = rf"\d{{{pattern.pad},}}" if pattern.pad else r"(?:0|[1-9]\d*)"
-    rx = re.compile(re.escape(base) + f"({digits})" + re.escape(pattern.suffix) + r"\Z")
+    rx = _frame_rx(pattern)
     try:
         names = os.listdir(directory)
     except OSError:

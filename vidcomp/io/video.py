@@ -272,23 +272,36 @@ class _VideoSink:
             f = f.reformat(format=pix)
         else:
             f = f.reformat(format=pix, dst_colorspace=1, dst_color_range=1)
-        for pkt in self.stream.encode(f):
-            self.container.mux(pkt)
+        try:
+            for pkt in self.stream.encode(f):
+                self.container.mux(pkt)
+        except OSError as exc:  # a full disk, a closed pipe: the output's fault, named
+            raise InputError(self.path, f"cannot be written ({exc.strerror or exc})") from None
         self.count += 1
 
     def close(self, ok=True):
+        """Flush and finish the file (``ok``) or drop it; the temporary file is gone either way."""
+        error = None
         try:
             if ok:
                 for pkt in self.stream.encode():
                     self.container.mux(pkt)
-        finally:
+        except OSError as exc:
+            error = exc
+        try:
             self.container.close()
+        except OSError as exc:
+            error = error or exc
         if self.tmp is None:
+            if error is not None and ok:
+                raise InputError(self.path, f"cannot be written ({error.strerror or error})")
             return
-        if ok and self.count:
+        if ok and self.count and error is None:
             os.replace(self.tmp, self.path)
-        else:
-            self.tmp.unlink(missing_ok=True)
+            return
+        self.tmp.unlink(missing_ok=True)
+        if error is not None and ok:
+            raise InputError(self.path, f"cannot be written ({error.strerror or error})")
 
 
 class _SequenceSink:
