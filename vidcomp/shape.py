@@ -85,6 +85,7 @@ SEPARATION = 3         # coarse steps between the best depth and the alternative
 MIN_CONFIDENCE = 0.3   # default: pixels below this confidence are left empty
 WINDOW = 5             # pixels (a side) whose mismatches are summed: noise averages, depth is smooth
 DISCONTINUITY = 0.02   # metres: window pixels farther in depth than this are another surface
+SUPPORT_TAU = 0.05     # a window pixel whose inner images' cosine with the centre's is c weighs exp(-(1 - c) / this)
 MIN_LIGHTS = 8         # lights each dataset needs
 RANGE_MARGIN = 0.02    # the searched range stops this fraction of the inner radius inside the inner sphere
 
@@ -169,7 +170,7 @@ def recover_depth(outer: Dataset, inner: Dataset, *, z_range=None, min_confidenc
     geo = outer.triangulation.geometry
     cout = outer.channels
     lights = [light_set(outer.triangulation, [PointLight(p, np.ones(1))], cout) for p in inner.positions]
-    logobs, weight, logfloor = _observations(inner)
+    logobs, weight, logfloor, lum = _observations(inner)
     stack = outer.images
     if outer.clipped is not None and outer.clipped.any():  # a prediction from a clipped corner is NaN
         stack = np.stack([outer.image(j) for j in range(len(outer.positions))])
@@ -181,6 +182,9 @@ def recover_depth(outer: Dataset, inner: Dataset, *, z_range=None, min_confidenc
     total = coarse + levels * (REFINE + 1)
     radius = window // 2
     labels = (outer.mask.astype(np.int8) if outer.mask is not None else np.zeros((h, w), np.int8))
+    support = np.empty((h, w, window * window), np.float32)
+    _support(lum, labels, radius, SUPPORT_TAU, support)
+    del lum
 
     def evaluate(z):
         nonlocal evaluations
@@ -196,7 +200,7 @@ def recover_depth(outer: Dataset, inner: Dataset, *, z_range=None, min_confidenc
         if progress is not None:
             progress(evaluations, total)
         # the cost: the weighted mismatch over the window's pixels on the same surface
-        a, ws = _aggregate(acc, wsum, z, labels, radius, DISCONTINUITY)
+        a, ws = _aggregate(acc, wsum, z, support, radius, DISCONTINUITY)
         return np.where(cnt >= need, a / np.maximum(ws, 1e-30), np.inf).astype(np.float32), cnt
 
     # coarse: evenly over each ray's range; a depth is judged only where at least MIN_SHARE of the
@@ -279,7 +283,7 @@ def _observations(inner: Dataset):
     weight = np.where(lum > floor, lum / np.maximum(peak, 1e-30), 0.0).astype(np.float32)
     logfloor = np.log(floor).astype(np.float32)
     logobs = np.log(np.maximum(lum, floor)).astype(np.float32)
-    return logobs, weight, logfloor
+    return logobs, weight, logfloor, lum
 
 
 def fill_depth(depth, region) -> np.ndarray:
@@ -359,9 +363,42 @@ def _median(z, labels, radius, gap, out):
 
 
 @jit
-def _aggregate(acc, cnt, z, labels, radius, gap):
-    """Window sums of ``acc`` and ``cnt`` over the pixels of the same label whose ``z`` is within ``gap``."""
+def _support(lum, labels, radius, tau, out):
+    """Per pixel and window offset, how alike the two pixels' inner images are: ``exp(-(1 - cos) / tau)``,
+    cos the cosine between their vectors of inner luminances (0 across labels).  out (H, W, (2r+1)^2)."""
+    n, h, w = lum.shape
+    side = 2 * radius + 1
+    norm = np.zeros((h, w))
+    for y in range(h):
+        for x in range(w):
+            s = 0.0
+            for k in range(n):
+                s += lum[k, y, x] * lum[k, y, x]
+            norm[y, x] = math.sqrt(s)
+    for y in range(h):
+        for x in range(w):
+            for dy in range(-radius, radius + 1):
+                for dx in range(-radius, radius + 1):
+                    yy, xx = y + dy, x + dx
+                    j = (dy + radius) * side + dx + radius
+                    out[y, x, j] = 0.0
+                    if yy < 0 or yy >= h or xx < 0 or xx >= w or labels[yy, xx] != labels[y, x]:
+                        continue
+                    d = norm[y, x] * norm[yy, xx]
+                    if d <= 0.0:
+                        continue
+                    s = 0.0
+                    for k in range(n):
+                        s += lum[k, y, x] * lum[k, yy, xx]
+                    out[y, x, j] = math.exp(-(1.0 - s / d) / tau)
+
+
+@jit
+def _aggregate(acc, cnt, z, support, radius, gap):
+    """Window sums of ``acc`` and ``cnt``, each pixel weighted by its ``support`` (:func:`_support`), over
+    the pixels whose ``z`` is within ``gap``."""
     h, w = acc.shape
+    side = 2 * radius + 1
     sa = np.zeros((h, w), np.float32)
     sn = np.zeros((h, w), np.float32)
     for y in range(h):
@@ -374,9 +411,10 @@ def _aggregate(acc, cnt, z, labels, radius, gap):
             for yy in range(max(0, y - radius), min(h, y + radius + 1)):
                 for xx in range(max(0, x - radius), min(w, x + radius + 1)):
                     v = z[yy, xx]
-                    if labels[yy, xx] == labels[y, x] and abs(v - c) <= gap:  # NaN: False
-                        a += acc[yy, xx]
-                        n += cnt[yy, xx]
+                    if abs(v - c) <= gap:  # NaN: False
+                        s = support[y, x, (yy - y + radius) * side + xx - x + radius]
+                        a += s * acc[yy, xx]
+                        n += s * cnt[yy, xx]
             sa[y, x] = a
             sn[y, x] = n
     return sa, sn
