@@ -142,3 +142,17 @@ def test_a_write_that_fails_is_exit_2_and_leaves_no_file(long_input, tmp_path, n
     assert proc.returncode == 2, err
     assert err.count("\n") == 1 and "Traceback" not in err and str(tmp_path) in err
     assert os.listdir(tmp_path) == []
+
+
+@pytest.mark.parametrize("delay", [0.1, 0.3, 0.5, 0.8])
+def test_ctrl_c_during_start_up_is_one_line(tmp_path, delay):
+    """Ctrl-C while the package loads (numba, OpenCV, OpenImageIO) or the dataset does: no traceback."""
+    proc = _start([sys.executable, "-m", "vidcomp", "relight", str(SAMPLE / "dataset"), "--lights",
+                   str(SAMPLE / "truth" / "near_0.json"), "-o", str(tmp_path / "out.exr")])
+    time.sleep(delay)
+    proc.send_signal(signal.SIGINT)
+    err = proc.communicate(timeout=60)[1]
+    assert proc.returncode in (0, 130), err
+    assert "Traceback" not in err
+    if proc.returncode == 130:
+        assert err.strip().endswith("vidcomp: interrupted") and not (tmp_path / "out.exr").exists()

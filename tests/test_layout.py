@@ -76,14 +76,20 @@ def test_no_import_cycles():
     assert not cycles, "import cycles: " + "; ".join(" -> ".join(c) for c in cycles)
 
 
+# The command's entry point loads the command line inside a try, so that a Ctrl-C while numba, OpenCV
+# and OpenImageIO load ends with one line, not a traceback.
+DEFERRED = {"vidcomp._entry"}
+
+
 def test_imports_at_the_top_of_modules():
-    """Except an optional heavy dependency, or one of vidcomp's modules that imports one at its top."""
+    """Except an optional heavy dependency, one of vidcomp's modules that imports one at its top, or the
+    entry point (DEFERRED)."""
     modules = _modules()
     graph = _imports(modules)
     optional = {m for m, deps in graph.items() if any(top and t.split(".")[0] in OPTIONAL for t, _, top in deps)}
     inner = [f"{modules[m].relative_to(ROOT)}:{line} imports {t}"
              for m, deps in graph.items() for t, line, top in deps
-             if not top and t.split(".")[0] not in OPTIONAL and t not in optional]
+             if not top and t.split(".")[0] not in OPTIONAL and t not in optional and m not in DEFERRED]
     assert not inner, "imports inside functions: " + "; ".join(inner)
 
 

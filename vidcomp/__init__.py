@@ -11,17 +11,37 @@ Public API::
     vidcomp.write_image("out.exr", img)
     r = vidcomp.make_relighter(ds, device="cpu")         # or "cuda": torch on the GPU
     img, info = r.relight(lights, method="barycentric")
+
+The names are imported on first use, so that ``import vidcomp`` (and the command line's
+start, where Ctrl-C must end cleanly) does not load numba, OpenCV and OpenImageIO up front.
 """
+
+import importlib
 
 __version__ = "0.1.0"
 
-from .backend import make_relighter  # noqa: E402
-from .dataset import Dataset, load_dataset, pack_dataset  # noqa: E402
-from .errors import InputError, VidcompError  # noqa: E402
-from .io import read_image, write_image  # noqa: E402
-from .lights import AreaLight, DirectionalLight, EnvironmentLight, PointLight, load_lights, parse_lights  # noqa: E402
-from .relight import METHODS, Relighter, RelightInfo, relight  # noqa: E402
+# public name -> the module that defines it
+_EXPORTS = {
+    "make_relighter": ".backend",
+    "Dataset": ".dataset", "load_dataset": ".dataset", "pack_dataset": ".dataset",
+    "InputError": ".errors", "VidcompError": ".errors",
+    "read_image": ".io", "write_image": ".io",
+    "AreaLight": ".lights", "DirectionalLight": ".lights", "EnvironmentLight": ".lights", "PointLight": ".lights",
+    "load_lights": ".lights", "parse_lights": ".lights",
+    "METHODS": ".relight", "Relighter": ".relight", "RelightInfo": ".relight", "relight": ".relight",
+}
 
-__all__ = ["Dataset", "load_dataset", "pack_dataset", "InputError", "VidcompError", "read_image",
-           "write_image", "AreaLight", "DirectionalLight", "EnvironmentLight", "PointLight", "load_lights",
-           "parse_lights", "METHODS", "Relighter", "RelightInfo", "relight", "make_relighter", "__version__"]
+__all__ = sorted(_EXPORTS) + ["__version__"]
+
+
+def __getattr__(name):
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'vidcomp' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module, __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return __all__

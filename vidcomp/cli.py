@@ -14,6 +14,7 @@ import re
 import signal
 import sys
 import threading
+import warnings
 from pathlib import Path
 
 from . import __version__, pipeline
@@ -76,7 +77,7 @@ def _build_parser():
                                             "(Koudelka et al., CVPR 2001).")
     p.add_argument("--version", action="version", version=f"vidcomp {__version__}")
     p.add_argument("-q", "--quiet", action="store_true", help="print warnings and errors only")
-    p.add_argument("--debug", action="store_true", help="show tracebacks of internal errors")
+    p.add_argument("--debug", action="store_true", help="show tracebacks of internal errors, and library warnings")
     sub = p.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
 
     r = sub.add_parser("relight", help="one image of the object under the given lights",
@@ -440,6 +441,8 @@ def main(argv=None) -> int:
     logging.basicConfig(format="vidcomp: %(levelname)s: %(message)s",
                         level=logging.WARNING if args.quiet else logging.INFO, stream=sys.stderr, force=True)
     logging.getLogger("numba").setLevel(logging.WARNING)
+    if not args.debug:  # a library's RuntimeWarning (an overflow in a mutated file ...) is not the user's message
+        warnings.simplefilter("ignore")
     if not args.command:
         parser.print_help(sys.stderr)
         return 2

@@ -6,7 +6,7 @@ retyping values at random paths; text and binary files by overwriting bytes
 in a sliding window (up to 10 % of the file).  Every mutant must either be
 read or be refused with an InputError: anything else is a failure.
 
-    python tests/fuzz/mutate.py [--budget 10000] [--seed 0] [--kinds dataset,lights,lens,image]
+    python tests/fuzz/mutate.py [--budget 10000] [--seed 0] [--kinds dataset,lights,lens,image,video,probe]
 
 prints, per kind: tried / refused / read / failures (and the failures' places).
 The suite runs a small budget (tests/fuzz/test_mutate.py).
@@ -31,6 +31,8 @@ from vidcomp.dataset import load_dataset  # noqa: E402
 from vidcomp.errors import InputError  # noqa: E402
 from vidcomp.io.images import read_image  # noqa: E402
 from vidcomp.lights import load_lights, load_lights_jsonl  # noqa: E402
+from vidcomp.io.video import open_source  # noqa: E402
+from vidcomp.pipeline import detect_lights  # noqa: E402
 from vidcomp.probe import load_lens  # noqa: E402
 
 SAMPLE = ROOT / "samples" / "statue"
@@ -127,10 +129,74 @@ def kinds(work: Path):
         p.write_bytes(mutate_bytes(images[k], rng))
         return p
 
+    videos = {ext: _encode_sample_video(work / f"sample{ext}", codec) for ext, codec in
+              ((".mp4", "libx264"), (".mkv", "ffv1"), (".avi", "mpeg4"))}
+
+    def make_video(rng):
+        ext = rng.choice(sorted(videos))
+        p = work / f"video{ext}"
+        p.write_bytes(mutate_bytes(videos[ext], rng))
+        return p
+
+    def read_video(p):
+        for _ in open_source(str(p)):
+            pass
+
+    probe_frames = [(SAMPLE / "video" / "probe" / f"{i:04d}.png").read_bytes() for i in (0, 12)]
+    probe_video = _encode_sample_video(work / "probe_src.mp4", "libx264", SAMPLE / "video" / "probe" / "%04d.png")
+    probe_lens = ROOT / "calib" / "statue_probe.yaml"
+
+    def make_probe(rng):
+        if rng.random() < 0.5:
+            p = work / "probe.png"
+            p.write_bytes(mutate_bytes(rng.choice(probe_frames), rng))
+        else:  # a video: its decoder conceals damage as blocks of garbage, which the detector sees
+            p = work / "probe.mp4"
+            p.write_bytes(_flip_bytes(probe_video, rng))
+        return p
+
+    def read_probe(p):
+        detect_lights(p, probe_lens, work / "probe_lights.jsonl", gain=1.0)
+        n = max(len(json.loads(line)["lights"]) for line in (work / "probe_lights.jsonl").read_text().splitlines())
+        if n > MAX_PROBE_LIGHTS:
+            raise RuntimeError(f"{n} lights in one frame of a mutated probe")
+
     return {"dataset": Kind("dataset.json", make_dataset, lambda p: load_dataset(p, images=False)),
             "lights": Kind("lights.json / lights.jsonl", make_lights, read_lights),
             "lens": Kind("lens YAML", make_lens, load_lens),
-            "image": Kind("images (EXR, PNG)", make_image, read_image)}
+            "image": Kind("images (EXR, PNG)", make_image, read_image),
+            "video": Kind("videos (mp4 H.264, mkv FFV1, avi MPEG-4)", make_video, read_video),
+            "probe": Kind("probe frames (PNG, detected)", make_probe, read_probe)}
+
+
+# a mutated probe frame (bytes overwritten in its compressed data) must not become a spray of lights: at
+# most what the probe stage trusts in one frame (vidcomp.probe.stage.MAX_LIGHTS)
+MAX_PROBE_LIGHTS = 64
+
+
+def _flip_bytes(data: bytes, rng, count=4) -> bytes:
+    """``data`` with ``count`` bytes past its first 1 % replaced at random (damage inside the coded frames)."""
+    b = bytearray(data)
+    for _ in range(count):
+        b[rng.randrange(len(b) // 100, len(b))] = rng.randrange(256)
+    return bytes(b)
+
+
+def _encode_sample_video(path, codec, frames_pattern=SAMPLE / "video" / "frames" / "%04d.png"):
+    """The frames of ``frames_pattern`` (the sample video's by default) encoded with ``codec`` into ``path``:
+    its bytes."""
+    import av
+    frames = list(open_source(str(frames_pattern)))
+    with av.open(str(path), "w") as c:
+        s = c.add_stream(codec, rate=24)
+        s.width, s.height = frames[0].shape[1], frames[0].shape[0]
+        s.pix_fmt = "bgr0" if codec == "ffv1" else "yuv420p"
+        for f in frames:
+            for pkt in s.encode(av.VideoFrame.from_ndarray(f, format="rgb24")):
+                c.mux(pkt)
+        for pkt in s.encode():
+            c.mux(pkt)
+    return path.read_bytes()
 
 
 def run(kind: Kind, budget: int, seed: int):
@@ -155,7 +221,7 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--budget", type=int, default=10_000)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--kinds", default="dataset,lights,lens,image")
+    ap.add_argument("--kinds", default="dataset,lights,lens,image,video,probe")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         ks = kinds(Path(tmp))

@@ -6,7 +6,7 @@ import logging
 import mutate
 import pytest
 
-BUDGET = {"dataset": 150, "lights": 300, "lens": 150, "image": 60}
+BUDGET = {"dataset": 150, "lights": 300, "lens": 150, "image": 60, "video": 40, "probe": 40}
 
 
 @pytest.mark.parametrize("kind", sorted(BUDGET))

@@ -10,7 +10,8 @@ from vidcomp.cli import main
 from vidcomp.io import write_image
 from vidcomp.io.video import open_source
 from vidcomp.lights import load_lights_jsonl
-from vidcomp.probe import save_lens
+from vidcomp.probe import ProbeStage, save_lens
+from vidcomp.probe.stage import MAX_LIGHTS
 from vidcomp.probe.synthetic import fisheye_lens, render_probe
 
 GAIN = 0.25  # probe units -> dataset-light units in this synthetic set-up
@@ -150,3 +151,18 @@ def test_gain_from_calibrate_gain_or_refused(tmp_path, capsys):
     gain = load_lens(tmp_path / "lens.yaml").gain
     # the probe was rendered at 1 / GAIN probe units per dataset unit; the lobe integral is the detector's
     assert abs(gain / GAIN - 1) < 0.05, gain
+
+
+def test_a_frame_of_garbage_keeps_the_previous_lights(tmp_path, caplog):
+    """A damaged frame (a decoder's concealment: blocks of noise) must not become a spray of lights."""
+    lens = fisheye_lens(size=256)
+    good = [(np.array([0.3, 0.1, 0.95]), 1.0), (np.array([-0.4, 0.2, 0.9]), 0.5)]
+    rng = np.random.default_rng(5)
+    spray = [(d / np.linalg.norm(d), 0.3) for d in rng.normal(size=(3 * MAX_LIGHTS, 3)) + [0, 0, 2.0]]
+    for i, lights in enumerate([good, spray, good]):
+        write_image(tmp_path / f"{i:04d}.exr", render_probe(lens, lights, rng=np.random.default_rng(i)))
+    stage = ProbeStage(str(tmp_path / "%04d.exr"), lens, track=False)
+    frames = [dets for _, dets, _ in stage.detections()]
+    assert len(frames[0]) == 2 and len(frames[2]) == 2
+    assert frames[1] == frames[0]
+    assert "damaged frame" in caplog.text

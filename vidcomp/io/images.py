@@ -12,6 +12,7 @@ import contextlib
 import os
 import resource
 import tempfile
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -50,6 +51,7 @@ def _open(path):
         raise InputError(path, "no such file")
     if not os.path.isfile(p):
         raise InputError(path, "not a regular file")
+    _check_png(path)
     inp = oiio.ImageInput.open(p)
     if inp is None:
         raise InputError(path, f"cannot read image ({_error(oiio)})")
@@ -59,6 +61,39 @@ def _open(path):
         raise InputError(path, f"image is {spec.width}x{spec.height} with {spec.nchannels} channels: "
                                f"more than {MAX_PIXELS:,} pixels, or empty")
     return inp, spec
+
+
+_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+def _check_png(path) -> None:
+    """Refuse a PNG whose chunks do not hold together (a CRC that does not match, a chunk cut short).
+
+    libpng reports damage through OpenImageIO and also prints its own line on stderr; a damaged file is
+    caught here first, so that the user sees vidcomp's one line.  (A bad CRC is how random damage to a
+    PNG shows: every chunk's data is covered.)  Files that are not PNG are left to OpenImageIO.
+    """
+    try:
+        with open(path, "rb") as f:
+            if f.read(8) != _PNG_SIGNATURE:
+                return
+            while True:
+                head = f.read(8)
+                if len(head) < 8:
+                    raise InputError(path, "damaged PNG (it ends before its IEND chunk)")
+                n = int.from_bytes(head[:4], "big")
+                if n > 0x7FFFFFFF:
+                    raise InputError(path, f"damaged PNG (a chunk claims {n} bytes)")
+                data = f.read(n)
+                crc = f.read(4)
+                if len(data) < n or len(crc) < 4:
+                    raise InputError(path, "damaged PNG (cut short)")
+                if zlib.crc32(data, zlib.crc32(head[4:])) != int.from_bytes(crc, "big"):
+                    raise InputError(path, f"damaged PNG (chunk {head[4:].decode('latin-1')!r} fails its CRC)")
+                if head[4:] == b"IEND":
+                    return
+    except OSError as exc:
+        raise InputError(path, f"cannot read ({exc.strerror or exc})") from None
 
 
 def image_size(path, *, format: bool = False) -> tuple:

@@ -119,6 +119,10 @@ def open_source(spec: str, *, fps=None, live: bool | None = None, wanted=None) -
         container.close()
         raise InputError(spec, "has no video stream")
     stream = container.streams.video[0]
+    cc = stream.codec_context
+    if cc is None or not (cc.width > 0 and cc.height > 0):
+        container.close()
+        raise InputError(spec, "has no decodable video stream (unknown codec or no frame size)")
     stream.thread_type = "AUTO"
     fps = stream.average_rate or stream.guessed_rate or Fraction(25)
     frames = stream.frames or None
@@ -127,10 +131,10 @@ def open_source(spec: str, *, fps=None, live: bool | None = None, wanted=None) -
         try:
             for frame in container.decode(stream):
                 yield _rgb(frame)
-        except av.error.InvalidDataError as exc:
-            raise InputError(spec, f"corrupt or truncated video ({exc})") from None
-    return VideoSource(spec, stream.codec_context.width, stream.codec_context.height, Fraction(fps),
-                       None if live else frames, live, gen(), container.close)
+        except (av.error.FFmpegError, ValueError) as exc:  # damaged data, a frame of no known format
+            raise InputError(spec, f"corrupt or truncated video ({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})") from None
+    return VideoSource(spec, cc.width, cc.height, Fraction(fps), None if live else frames, live, gen(),
+                       container.close)
 
 
 def sequence_files(spec) -> tuple[list, list]:

@@ -18,6 +18,9 @@ log = logging.getLogger("vidcomp")
 
 # a frame with more of its image circle clipped than this is reported: the probe is over-exposed
 SATURATED_WARN = 0.5
+# more detections than this in one frame are not a scene's lights (a window is one extended source or a
+# grid of a few, docs/formats.md 3.1) but a damaged frame: a decoder conceals lost data as blocks of garbage
+MAX_LIGHTS = 64
 
 
 class ProbeStage:
@@ -54,8 +57,15 @@ class ProbeStage:
     def detections(self):
         """Yield ``(index, detections, clipped_fraction)`` per frame (clipped: share of the image circle)."""
         inside = None
+        held = []
         for i, (frame, clipped) in enumerate(self._frames):
             found = self.detector.detect(frame, clipped)
+            if len(found) > MAX_LIGHTS:
+                log.warning("%s: frame %d shows %d light sources, more than a radiance map of a real scene "
+                            "does (%d): a damaged frame? The previous frame's lights are kept", self.spec, i,
+                            len(found), MAX_LIGHTS)
+                found = held
+            held = found
             if inside is None:
                 inside = self.detector.inside(*frame.shape[:2])
             frac = 0.0 if clipped is None else float(np.mean(clipped[inside]))
