@@ -60,6 +60,17 @@ def phong10():
     return _phong_dataset(10.0)
 
 
+def write_cycled_lights(path: Path, n: int) -> Path:
+    """A lights.jsonl of ``n`` frames: the sample video's lights, cycled (for long runs)."""
+    lines = (SAMPLE / "video" / "lights.jsonl").read_text().splitlines()
+    with open(path, "w") as f:
+        for i in range(n):
+            d = json.loads(lines[i % len(lines)])
+            d["frame"] = i
+            f.write(json.dumps(d) + "\n")
+    return path
+
+
 def write_dataset_dir(root: Path, ds, *, images_ext=".exr", extra=None, with_depth=True):
     """Write an in-memory dataset as a spec directory; returns the dataset.json dict."""
     root.mkdir(parents=True, exist_ok=True)

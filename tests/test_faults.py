@@ -1,6 +1,5 @@
 """Faults during a composite: signals, a killed process, a file-size limit; every output complete or absent."""
 
-import json
 import os
 import resource
 import signal
@@ -9,7 +8,7 @@ import sys
 import time
 
 import pytest
-from conftest import SAMPLE
+from conftest import SAMPLE, write_cycled_lights
 
 from vidcomp.io import image_complete
 from vidcomp.io.sequence import find_frames, parse_pattern, stale_temporaries
@@ -27,12 +26,7 @@ def long_input(tmp_path_factory):
     names = sorted(os.listdir(FRAMES))
     for i in range(N):
         os.symlink(FRAMES / names[i % len(names)], root / "frames" / f"{i:04d}.png")
-    lines = (SAMPLE / "video" / "lights.jsonl").read_text().splitlines()
-    with open(root / "lights.jsonl", "w") as f:
-        for i in range(N):
-            d = json.loads(lines[i % len(lines)])
-            d["frame"] = i
-            f.write(json.dumps(d) + "\n")
+    write_cycled_lights(root / "lights.jsonl", N)
     return root
 
 
@@ -152,7 +146,9 @@ def test_ctrl_c_during_start_up_is_one_line(tmp_path, delay):
     time.sleep(delay)
     proc.send_signal(signal.SIGINT)
     err = proc.communicate(timeout=60)[1]
-    assert proc.returncode in (0, 130), err
+    # 130, or the signal itself (a shell shows both as 130): CPython may end an import cut short by
+    # re-raising SIGINT on itself at exit, after vidcomp's line
+    assert proc.returncode in (0, 130, -signal.SIGINT), err
     assert "Traceback" not in err
-    if proc.returncode == 130:
+    if proc.returncode != 0:
         assert err.strip().endswith("vidcomp: interrupted") and not (tmp_path / "out.exr").exists()

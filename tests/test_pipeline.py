@@ -8,7 +8,7 @@ from pathlib import Path
 import imagecompare
 import numpy as np
 import pytest
-from conftest import SAMPLE
+from conftest import SAMPLE, write_cycled_lights
 from imagecompare import assert_images_close
 from tolerances import BACKGROUND_ORDER_LEVELS, GOLDEN
 
@@ -182,12 +182,7 @@ def test_ctrl_c_leaves_a_playable_file(tmp_path):
     for p in s.encode():
         c.mux(p)
     c.close()
-    lines = (SAMPLE / "video" / "lights.jsonl").read_text().splitlines()
-    with open(tmp_path / "l.jsonl", "w") as f:
-        for i in range(n):
-            d = json.loads(lines[i % len(lines)])
-            d["frame"] = i
-            f.write(json.dumps(d) + "\n")
+    write_cycled_lights(tmp_path / "l.jsonl", n)
     out = tmp_path / "out.mp4"
     proc = subprocess.Popen([sys.executable, "-m", "vidcomp", "composite", "--dataset", str(SAMPLE / "dataset"),
                              "--video", str(video), "--lights", str(tmp_path / "l.jsonl"), "--method", "barycentric",

@@ -19,7 +19,7 @@ from vidcomp.dataset import load_dataset
 from vidcomp.dataset.format import Dataset
 from vidcomp.lights import PointLight, load_lights
 from vidcomp.relight import relight
-from vidcomp.shape import check_pair, fill_depth, recover_depth
+from vidcomp.shape import fill_depth, recover_depth
 from vidcomp.synthetic import AnalyticScene, make_dataset, quarter_sphere_directions
 
 INNER_RADIUS = 0.35

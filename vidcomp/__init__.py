@@ -17,6 +17,8 @@ start, where Ctrl-C must end cleanly) does not load numba, OpenCV and OpenImageI
 """
 
 import importlib
+import sys
+import types
 
 __version__ = "0.1.0"
 
@@ -28,10 +30,26 @@ _EXPORTS = {
     "read_image": ".io", "write_image": ".io",
     "AreaLight": ".lights", "DirectionalLight": ".lights", "EnvironmentLight": ".lights", "PointLight": ".lights",
     "load_lights": ".lights", "parse_lights": ".lights",
-    "METHODS": ".relight", "Relighter": ".relight", "RelightInfo": ".relight", "relight": ".relight",
+    "METHODS": ".relight", "Relighter": ".relight", "RelightInfo": ".relight",
 }
 
-__all__ = sorted(_EXPORTS) + ["__version__"]
+__all__ = sorted(_EXPORTS) + ["relight", "__version__"]
+
+
+class _Package(types.ModuleType):
+    """``vidcomp.relight`` is the function, as the public API has it, though a subpackage has that name
+    too: importing the subpackage sets the package's attribute to it, which this property ignores."""
+
+    @property
+    def relight(self):
+        return importlib.import_module(".relight", __name__).relight
+
+    @relight.setter
+    def relight(self, value):
+        pass
+
+
+sys.modules[__name__].__class__ = _Package
 
 
 def __getattr__(name):

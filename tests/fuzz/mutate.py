@@ -171,7 +171,7 @@ def kinds(work: Path):
 
 # a mutated probe frame (bytes overwritten in its compressed data) must not become a spray of lights: at
 # most what the probe stage trusts in one frame (vidcomp.probe.stage.MAX_LIGHTS)
-MAX_PROBE_LIGHTS = 64
+MAX_PROBE_LIGHTS = 256
 
 
 def _flip_bytes(data: bytes, rng, count=4) -> bytes:

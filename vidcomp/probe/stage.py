@@ -18,9 +18,10 @@ log = logging.getLogger("vidcomp")
 
 # a frame with more of its image circle clipped than this is reported: the probe is over-exposed
 SATURATED_WARN = 0.5
-# more detections than this in one frame are not a scene's lights (a window is one extended source or a
-# grid of a few, docs/formats.md 3.1) but a damaged frame: a decoder conceals lost data as blocks of garbage
-MAX_LIGHTS = 64
+# more detections than this in one frame are not a scene's lights but a damaged frame: a decoder conceals
+# lost data as blocks of garbage (4 flipped bytes in an H.264 probe: about 850).  A window split into a
+# grid (docs/formats.md 3.1) is well below it: 86 in all in the independent probes' busiest frame.
+MAX_LIGHTS = 256
 
 
 class ProbeStage:
