@@ -7,8 +7,10 @@ in a sliding window (up to 10 % of the file).  Every mutant must either be
 read or be refused with an InputError: anything else is a failure.
 
     python tests/fuzz/mutate.py [--budget 10000] [--seed 0] [--kinds dataset,lights,lens,image,video,probe]
+                                [--time-limit 30] [--memory-mb 4096]
 
-prints, per kind: tried / refused / read / failures (and the failures' places).
+prints, per kind: tried / refused / read / failures / hangs (past the per-input time limit) / over the
+memory cap (a MemoryError under the process's address-space cap), and the failures' places.
 The suite runs a small budget (tests/fuzz/test_mutate.py).
 """
 
@@ -18,7 +20,9 @@ import argparse
 import collections
 import json
 import random
+import resource
 import shutil
+import signal
 import sys
 import tempfile
 import traceback
@@ -199,21 +203,47 @@ def _encode_sample_video(path, codec, frames_pattern=SAMPLE / "video" / "frames"
     return path.read_bytes()
 
 
-def run(kind: Kind, budget: int, seed: int):
-    """Counter of outcomes ('read', 'refused', 'failures') and a Counter of the failures' places."""
+class _TimeLimit(BaseException):
+    """A mutant that took longer than the per-input limit (a hang, for this count)."""
+
+
+def _alarm(signum, frame):
+    raise _TimeLimit
+
+
+def run(kind: Kind, budget: int, seed: int, *, time_limit: float | None = None):
+    """Counter of outcomes ('read', 'refused', 'failures'; 'hangs' past ``time_limit`` seconds, 'memory'
+    for a MemoryError under the script's memory cap) and a Counter of the failures' places."""
     rng = random.Random(seed)
     counts, places = collections.Counter(), collections.Counter()
-    for _ in range(budget):
-        path = kind.make(rng)
-        try:
-            kind.read(path)
-            counts["read"] += 1
-        except InputError:
-            counts["refused"] += 1
-        except Exception as exc:  # noqa: BLE001 - a failure is what this counts
-            counts["failures"] += 1
-            tb = traceback.extract_tb(exc.__traceback__)[-1]
-            places[f"{type(exc).__name__} at {Path(tb.filename).name}:{tb.lineno}"] += 1
+    if time_limit:
+        previous = signal.signal(signal.SIGALRM, _alarm)
+    try:
+        for _ in range(budget):
+            path = kind.make(rng)
+            try:
+                if time_limit:
+                    signal.setitimer(signal.ITIMER_REAL, time_limit)
+                kind.read(path)
+                counts["read"] += 1
+            except InputError:
+                counts["refused"] += 1
+            except _TimeLimit:
+                counts["hangs"] += 1
+                places[f"over {time_limit:g} s"] += 1
+            except MemoryError:
+                counts["memory"] += 1
+                places["MemoryError (over the memory cap)"] += 1
+            except Exception as exc:  # noqa: BLE001 - a failure is what this counts
+                counts["failures"] += 1
+                tb = traceback.extract_tb(exc.__traceback__)[-1]
+                places[f"{type(exc).__name__} at {Path(tb.filename).name}:{tb.lineno}"] += 1
+            finally:
+                if time_limit:
+                    signal.setitimer(signal.ITIMER_REAL, 0)
+    finally:
+        if time_limit:
+            signal.signal(signal.SIGALRM, previous)
     return counts, places
 
 
@@ -222,14 +252,20 @@ def main():
     ap.add_argument("--budget", type=int, default=10_000)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--kinds", default="dataset,lights,lens,image,video,probe")
+    ap.add_argument("--time-limit", type=float, default=30.0, help="seconds per input; longer counts as a hang")
+    ap.add_argument("--memory-mb", type=int, default=4096, help="address-space cap of this process")
     args = ap.parse_args()
+    cap = args.memory_mb << 20
+    resource.setrlimit(resource.RLIMIT_AS, (cap, resource.getrlimit(resource.RLIMIT_AS)[1]))
     with tempfile.TemporaryDirectory() as tmp:
         ks = kinds(Path(tmp))
-        print("| input kind | tried | refused | read | failures |\n|---|---|---|---|---|")
+        print(f"per-input limit {args.time_limit:g} s, memory cap {args.memory_mb} MB")
+        print("| input kind | tried | refused | read | failures | hangs | over the memory cap |\n"
+              "|---|---|---|---|---|---|---|")
         for name in args.kinds.split(","):
-            counts, places = run(ks[name], args.budget, args.seed)
-            print(f"| {ks[name].name} | {args.budget} | {counts['refused']} | {counts['read']} | {counts['failures']} |",
-                  flush=True)
+            counts, places = run(ks[name], args.budget, args.seed, time_limit=args.time_limit)
+            print(f"| {ks[name].name} | {args.budget} | {counts['refused']} | {counts['read']} | {counts['failures']} "
+                  f"| {counts['hangs']} | {counts['memory']} |", flush=True)
             for where, n in places.most_common(10):
                 print(f"|   {n} x {where} | | | | |")
 
