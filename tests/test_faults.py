@@ -10,6 +10,7 @@ import time
 import pytest
 from conftest import SAMPLE, write_cycled_lights
 
+from vidcomp.cli import main
 from vidcomp.io import image_complete
 from vidcomp.io.sequence import find_frames, parse_pattern, stale_temporaries
 from vidcomp.io.video import open_source
@@ -152,3 +153,11 @@ def test_ctrl_c_during_start_up_is_one_line(tmp_path, delay):
     assert "Traceback" not in err
     if proc.returncode != 0:
         assert err.strip().endswith("vidcomp: interrupted") and not (tmp_path / "out.exr").exists()
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc/self"), reason="needs Linux's /proc (a directory that takes no files)")
+def test_a_directory_that_takes_no_files_is_exit_2(capsys):
+    assert main(["-q", "relight", str(SAMPLE / "dataset"), "--lights", str(SAMPLE / "truth" / "near_0.json"),
+                 "-o", "/proc/out.exr"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "/proc/out.exr" in err

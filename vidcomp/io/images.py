@@ -147,13 +147,15 @@ def read_image(path, *, transfer: str | None = None, raw: bool = False) -> np.nd
 
 def check_output(path) -> Path:
     """Refuse an output file that cannot be written where that can be told up front: its directory is
-    missing, or the path is a directory.  Returns the directory."""
+    missing or not writable, or the path is a directory.  Returns the directory."""
     path = Path(path)
     directory = path.parent if str(path.parent) else Path(".")
     if not directory.is_dir():
         raise InputError(path, f"output directory {directory} does not exist")
     if path.is_dir():
         raise InputError(path, "is a directory")
+    if not os.access(directory, os.W_OK | os.X_OK):
+        raise InputError(path, f"output directory {directory} is not writable")
     return directory
 
 
@@ -166,8 +168,10 @@ def atomic_path(path):
     """
     path = Path(path)
     directory = check_output(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix,
-                               dir=directory)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=path.suffix, dir=directory)
+    except OSError as exc:  # a directory that takes no files (read-only, a pseudo file system ...)
+        raise InputError(path, f"cannot be written ({exc.strerror or exc})") from None
     os.close(fd)
     try:
         yield Path(tmp)
