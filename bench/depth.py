@@ -35,7 +35,7 @@ sys.path.insert(0, str(ROOT))
 
 from vidcomp.colour import srgb8_levels  # noqa: E402
 from vidcomp.dataset import load_dataset  # noqa: E402
-from vidcomp.dataset.format import Dataset, backproject  # noqa: E402
+from vidcomp.dataset.format import backproject  # noqa: E402
 from vidcomp.io import read_image  # noqa: E402
 from vidcomp.lights import PointLight, load_lights  # noqa: E402
 from vidcomp.relight import relight  # noqa: E402
@@ -97,12 +97,7 @@ def accuracy(path):
 def analytic_pair(width, height, outer_step, inner_step):
     scene = AnalyticScene(width=width, height=height, f=220.0 * width / 160, brdf="phong")
     outer = make_dataset(scene, quarter_sphere_directions(outer_step), with_depth=False)
-    pos = scene.center + 0.35 * quarter_sphere_directions(inner_step)
-    images = np.stack([scene.radiance(PointLight(p, np.ones(1))) for p in pos])
-    _, _, on = scene.geometry()
-    inner = Dataset(Path("<inner>"), width, height, scene.K, scene.center, 0.35, False, pos, images, None, on,
-                    None, [])
-    return outer, inner
+    return outer, make_dataset(scene, quarter_sphere_directions(inner_step), with_depth=False, radius=0.35)
 
 
 def one_relight(outer, inner):

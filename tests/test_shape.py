@@ -3,7 +3,6 @@
 import dataclasses
 import json
 import shutil
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,8 +15,7 @@ from vidcomp import read_image
 from vidcomp.cli import main
 from vidcomp.colour import srgb8_levels
 from vidcomp.dataset import load_dataset
-from vidcomp.dataset.format import Dataset
-from vidcomp.lights import PointLight, load_lights
+from vidcomp.lights import load_lights
 from vidcomp.relight import relight
 from vidcomp.shape import fill_depth, recover_depth
 from vidcomp.synthetic import AnalyticScene, make_dataset, quarter_sphere_directions
@@ -30,11 +28,8 @@ def _pair(brdf, *, width=160, height=120):
     both in the same light unit (the scene's: a unit light at 0.6 m)."""
     scene = AnalyticScene(width=width, height=height, f=220.0 * width / 160, brdf=brdf)
     outer = make_dataset(scene, quarter_sphere_directions(9.0), with_depth=False)
-    pos = scene.center + INNER_RADIUS * quarter_sphere_directions(15.0)
-    images = np.stack([scene.radiance(PointLight(p, np.ones(1))) for p in pos])
+    inner = make_dataset(scene, quarter_sphere_directions(15.0), with_depth=False, radius=INNER_RADIUS)
     depth, _, on = scene.geometry()
-    inner = Dataset(Path("<inner>"), width, height, scene.K, scene.center, INNER_RADIUS, False, pos, images,
-                    None, on, None, [])
     return scene, outer, inner, depth, on
 
 

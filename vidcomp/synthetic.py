@@ -133,11 +133,14 @@ class AnalyticScene:
         return out
 
 
-def make_dataset(scene: AnalyticScene, dirs, *, with_depth: bool = True) -> Dataset:
-    """An in-memory illumination dataset of ``scene`` with lights at ``dirs`` on its light sphere."""
+def make_dataset(scene: AnalyticScene, dirs, *, with_depth: bool = True, radius: float | None = None) -> Dataset:
+    """An in-memory illumination dataset of ``scene`` with lights at ``dirs`` on its light sphere, or on a
+    sphere of ``radius`` about the same centre (the light unit stays the scene's: a second surface's
+    dataset of the same light source, as ``vidcomp depth`` takes)."""
     dirs = np.asarray(dirs, float)
-    positions = scene.center + scene.light_radius * dirs
+    radius = scene.light_radius if radius is None else float(radius)
+    positions = scene.center + radius * dirs
     images = np.stack([scene.radiance(PointLight(p, np.ones(1))) for p in positions])
     depth, _, on = scene.geometry()
-    return Dataset(Path("<analytic>"), scene.width, scene.height, scene.K, scene.center, scene.light_radius,
+    return Dataset(Path("<analytic>"), scene.width, scene.height, scene.K, scene.center, radius,
                    False, positions, images, depth if with_depth else None, on, None, [])

@@ -296,14 +296,11 @@ class _VideoSink:
             self.container.close()
         except OSError as exc:
             error = error or exc
-        if self.tmp is None:
-            if error is not None and ok:
-                raise InputError(self.path, f"cannot be written ({error.strerror or error})")
-            return
-        if ok and self.count and error is None:
-            os.replace(self.tmp, self.path)
-            return
-        self.tmp.unlink(missing_ok=True)
+        if self.tmp is not None:
+            if ok and self.count and error is None:
+                os.replace(self.tmp, self.path)
+            else:
+                self.tmp.unlink(missing_ok=True)
         if error is not None and ok:
             raise InputError(self.path, f"cannot be written ({error.strerror or error})")
 
