@@ -337,21 +337,7 @@ def composite_video(compositor, source, lights_per_frame, sink, *, offset=0, tra
                     if number > frames[1]:
                         break  # past the range: nothing more to read
                     continue
-                if frame.shape[:2] != (compositor.ds.height, compositor.ds.width):
-                    raise InputError(source.name, f"frame is {frame.shape[1]}x{frame.shape[0]}, the dataset is "
-                                                  f"{compositor.ds.width}x{compositor.ds.height}")
-                plate_alpha = None
-                if frame.shape[2] == 4:  # the plate's alpha: kept, with the object over it
-                    plate_alpha, frame = frame[..., 3], np.ascontiguousarray(frame[..., :3])
-                out = compositor.frame(frame, lights, transfer=transfer)
-                if output_space is not None and output_space != transfer:  # --output-color: the whole frame
-                    conv = convert(_plate_values(out), transfer, output_space)
-                    out = np.clip(np.rint(conv * 255.0), 0, 255).astype(np.uint8) if out.dtype == np.uint8 else conv
-                if plate_alpha is not None:
-                    out = np.concatenate([out, over_alpha(compositor.alpha, plate_alpha)[..., None]], axis=2)
-                sink.write(out, number)
-                if layers is not None:
-                    _write_layers(layers.path(number), compositor, lights, frame, out[..., :3], transfer)
+                _composite_frame(compositor, source.name, frame, lights, number, sink, layers, transfer, output_space)
                 stats.frames += 1
                 if bar is not None:
                     if stats.frames == 1:  # the first frame may have compiled: its time says nothing of the rest
@@ -379,6 +365,25 @@ def composite_video(compositor, source, lights_per_frame, sink, *, offset=0, tra
     stats.recomputed = compositor.recomputed
     stats.dropped = pre.dropped
     return stats
+
+
+def _composite_frame(compositor, source_name, frame, lights, number, sink, layers, transfer, output_space):
+    """One frame of :func:`composite_video`: composited, converted, given the plate's alpha, and written."""
+    if frame.shape[:2] != (compositor.ds.height, compositor.ds.width):
+        raise InputError(source_name, f"frame is {frame.shape[1]}x{frame.shape[0]}, the dataset is "
+                                      f"{compositor.ds.width}x{compositor.ds.height}")
+    plate_alpha = None
+    if frame.shape[2] == 4:  # the plate's alpha: kept, with the object over it
+        plate_alpha, frame = frame[..., 3], np.ascontiguousarray(frame[..., :3])
+    out = compositor.frame(frame, lights, transfer=transfer)
+    if output_space is not None and output_space != transfer:  # --output-color: the whole frame
+        conv = convert(_plate_values(out), transfer, output_space)
+        out = np.clip(np.rint(conv * 255.0), 0, 255).astype(np.uint8) if out.dtype == np.uint8 else conv
+    if plate_alpha is not None:
+        out = np.concatenate([out, over_alpha(compositor.alpha, plate_alpha)[..., None]], axis=2)
+    sink.write(out, number)
+    if layers is not None:
+        _write_layers(layers.path(number), compositor, lights, frame, out[..., :3], transfer)
 
 
 def over_alpha(matte, plate_alpha):
