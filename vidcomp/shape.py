@@ -23,14 +23,19 @@ The comparison
     differently under a nearer light, costs no more than a small
     mismatch), weighted by its share of the pixel's brightest.  Rays that
     leave the outer surface's sampled region are not compared.
-The gain
+The gain and the light from other surfaces
     Light from other surfaces does not follow the inverse square (a
     nearer light lights the surroundings relatively less), so the
-    prediction comes out too bright at every inner light alike.  Each
-    pixel's prediction may therefore carry a gain g: log g is the
-    weighted mean of its clipped mismatches, shrunk towards 0, and costs
-    ``GAIN_PRIOR`` x its square x the samples' weight.  The depth rests on
-    how the mismatch varies from light to light.
+    prediction comes out too bright, and by more where a sample's own
+    direct light is dim.  Each pixel's log mismatches are therefore fitted
+    by ``theta0 + theta1 (1 / w_k - 1) + theta2 s_k / (s0 w_k)`` (w_k the
+    sample's share of the pixel's brightest, s_k its inverse-square
+    factor, s0 that factor at the centre: an amount of such light in the
+    outer images scaled by s_k, less what the inner light gives, relative
+    to the sample), each theta shrunk towards 0 by a prior that is also
+    its cost (``GAIN_PRIOR``, ``INDIRECT_PRIOR``; the two brightness terms
+    only where a pixel has ``INDIRECT_SAMPLES``).  The depth rests on how
+    the mismatch varies from light to light beyond that.
 The search
     The depth signal is weak (the log ratio moves by about 1 % per
     centimetre), so the costs are summed over a ``WINDOW`` x ``WINDOW``
@@ -69,6 +74,7 @@ import time
 from dataclasses import dataclass
 
 import cv2
+import numba as nb
 import numpy as np
 
 from ._jit import make_jit
@@ -90,7 +96,9 @@ DARK_FRACTION = 0.2    # ... this (bench/depth.md): an inner sample below this f
                        # brightest is not compared
 DARK_FLOOR = 1e-4      # ... nor one below this fraction of the inner images' 99.5th percentile
 GAIN_PRIOR = 0.25      # each pixel's prediction may be scaled by a gain g; log g costs this x its weight
-GAIN_CLIP = 0.3        # ... and is estimated from log mismatches clipped to this
+INDIRECT_PRIOR = 1.0   # ... and carry light from other surfaces (_indirect_cost), its terms costing this,
+INDIRECT_SAMPLES = 24  # ... fitted where a pixel has at least this many samples (else the gain alone)
+GAIN_CLIP = 0.3        # ... all estimated from log mismatches clipped to this
 MIN_SAMPLES = 8        # fewer comparable samples than this: the pixel is left empty
 MIN_SHARE = 0.6        # a depth is judged only where this share of the pixel's samples reach the outer region
 AGREE_RADIUS = 3       # a pixel below the confidence threshold (but at least half of it) is kept when at
@@ -205,6 +213,10 @@ def recover_depth(outer: Dataset, inner: Dataset, *, z_range=None, min_confidenc
     _support(lum, labels, radius, SUPPORT_TAU, support)
     del lum
 
+    inner_pos = np.ascontiguousarray(inner.positions, np.float64)
+    outer_c = np.ascontiguousarray(outer.center, np.float64)
+    s0 = (outer.radius / inner.radius) ** 2  # the inverse-square factor at the centre
+    priors = np.array([GAIN_PRIOR, INDIRECT_PRIOR, INDIRECT_PRIOR])
     res_r = np.empty((len(lights), h, w), np.float32)  # per inner light: log mismatch, and its weight
     res_w = np.empty((len(lights), h, w), np.float32)
 
@@ -215,16 +227,13 @@ def recover_depth(outer: Dataset, inner: Dataset, *, z_range=None, min_confidenc
         acc = np.zeros((h, w), np.float32)
         wsum = np.zeros((h, w), np.float32)
         cnt = np.zeros((h, w), np.int16)
-        swr = np.zeros((h, w), np.float32)
         for k, ls in enumerate(lights):
             pred, flags = depth_relight(stack, pts, geo, ls, planar=planar)
-            _residuals(pred, logobs[k], weight[k], logfloor, flags, GAIN_CLIP, res_r[k], res_w[k], wsum, swr, cnt)
-        # the gain: log g the prior-shrunk weighted mean of the clipped mismatches, costing GAIN_PRIOR x
-        # its square x the weight; then each sample's truncated squared mismatch after it
-        gain = swr / np.maximum((1.0 + GAIN_PRIOR) * wsum, 1e-30)
-        acc += GAIN_PRIOR * wsum * gain * gain
-        for k in range(len(lights)):
-            _add_cost(res_r[k], res_w[k], gain, TRUNCATION * TRUNCATION, acc)
+            _residuals(pred, logobs[k], weight[k], logfloor, flags, res_r[k], res_w[k], wsum, cnt)
+        # the light from other surfaces, fitted per pixel (_indirect_cost); then each sample's truncated
+        # squared mismatch after it
+        _indirect_cost(res_r, res_w, pts, inner_pos, outer_c, float(outer.radius), s0, priors, INDIRECT_SAMPLES,
+                       GAIN_CLIP, TRUNCATION * TRUNCATION, acc)
         evaluations += 1
         if progress is not None:
             progress(evaluations, total)
@@ -490,9 +499,9 @@ def _aggregate(acc, cnt, z, support, radius, gap):
 
 
 @jit
-def _residuals(pred, logobs, weight, logfloor, flags, clip, r, wt, wsum, swr, cnt):
+def _residuals(pred, logobs, weight, logfloor, flags, r, wt, wsum, cnt):
     """One inner light's log mismatch ``r`` and weight ``wt`` (0: not compared) per pixel; adds the weight
-    to ``wsum``, the weight times the mismatch clipped to ``clip`` to ``swr``, and counts the sample.
+    to ``wsum`` and counts the sample.
 
     pred (H, W, C) float32 the outer dataset's prediction (NaN: from a clipped sample); logobs (H, W) float32;
     weight (H, W) float32 (0: not compared); logfloor (H, W) float32; flags (H, W) uint8 (nonzero: the ray
@@ -520,17 +529,100 @@ def _residuals(pred, logobs, weight, logfloor, flags, clip, r, wt, wsum, swr, cn
             r[y, x] = v
             wt[y, x] = q
             wsum[y, x] += q
-            swr[y, x] += q * min(max(v, -clip), clip)
             cnt[y, x] += 1
 
 
-@jit
-def _add_cost(r, wt, gain, cap, acc):
-    """Add one inner light's weighted squared mismatch after the pixel's gain, truncated at ``cap``."""
-    h, w = r.shape
-    for y in range(h):
+@jit(parallel=True)
+def _indirect_cost(r, wt, pts, inner_pos, center, radius, s0, priors, min_samples, clip, cap, acc):
+    """Per pixel: fit the light from other surfaces to the samples' mismatches, and add the cost after it.
+
+    The prediction scales all of the outer image's light by ``s_k = |P - L_s|^2 / |P - L_k|^2``, the light
+    from other surfaces too, which under the inner light is some other amount.  Per pixel, an amount n of
+    such light in the outer images, and t n under the inner lights, make the log mismatch of a sample of
+    brightness share ``w_k`` (of the pixel's brightest)
+        r_k = log g + (s_k n - t n) / (w_k peak):  r_k ~ theta0 + theta1 (1 / w_k - 1) + theta2 s_k / (s0 w_k)
+    theta0 is the gain (a uniform excess).  The thetas come from weighted least squares on the mismatches
+    clipped to ``clip``, each shrunk towards 0 by ``priors[i]`` x the samples' weight, which is also its cost;
+    each sample then costs ``min((r_k - x_k . theta)^2, cap)`` x its weight.  s_k takes L_s on the outer
+    light sphere (``center``, ``radius``); ``s0`` is its value at the centre.
+
+    r, wt (N, H, W) float32: log mismatches and weights (0: not compared); pts (H, W, 3) float32; inner_pos
+    (N, 3) float64; priors (3,) float64; acc (H, W) float32, added to.
+    """
+    n, h, w = r.shape
+    # the normal equations, light by light (each light's plane is contiguous)
+    m = np.zeros((9, h, w))  # a00 a01 a02 a11 a12 a22 b0 b1 b2
+    ns = np.zeros((h, w), np.int32)
+    fall = np.empty((n, h, w), np.float32)  # each sample's x2 term, kept for its cost
+    for k in range(n):
+        for y in nb.prange(h):
+            for x in range(w):
+                q = wt[k, y, x]
+                if q <= 0.0:
+                    continue
+                x1 = 1.0 / q - 1.0
+                x2 = _falloff(pts[y, x], inner_pos[k], center, radius) / (s0 * q)
+                fall[k, y, x] = x2
+                v = min(max(r[k, y, x], -clip), clip)
+                ns[y, x] += 1
+                m[0, y, x] += q
+                m[1, y, x] += q * x1
+                m[2, y, x] += q * x2
+                m[3, y, x] += q * x1 * x1
+                m[4, y, x] += q * x1 * x2
+                m[5, y, x] += q * x2 * x2
+                m[6, y, x] += q * v
+                m[7, y, x] += q * x1 * v
+                m[8, y, x] += q * x2 * v
+    theta = np.zeros((3, h, w))
+    for y in nb.prange(h):
         for x in range(w):
-            q = wt[y, x]
-            if q > 0.0:
-                d = r[y, x] - gain[y, x]
+            sw = m[0, y, x]
+            if sw <= 0.0:
+                continue
+            if ns[y, x] >= min_samples:
+                t0, t1, t2 = _solve3(m[0, y, x] + priors[0] * sw, m[1, y, x], m[2, y, x], m[3, y, x] + priors[1] * sw,
+                                     m[4, y, x], m[5, y, x] + priors[2] * sw, m[6, y, x], m[7, y, x], m[8, y, x])
+            else:  # too few samples to tell the light from other surfaces from depth: the gain alone
+                t0, t1, t2 = m[6, y, x] / (sw * (1.0 + priors[0])), 0.0, 0.0
+            theta[0, y, x], theta[1, y, x], theta[2, y, x] = t0, t1, t2
+            acc[y, x] += sw * (priors[0] * t0 * t0 + priors[1] * t1 * t1 + priors[2] * t2 * t2)
+    for k in range(n):
+        for y in nb.prange(h):
+            for x in range(w):
+                q = wt[k, y, x]
+                if q <= 0.0:
+                    continue
+                d = r[k, y, x] - theta[0, y, x] - theta[1, y, x] * (1.0 / q - 1.0) - theta[2, y, x] * fall[k, y, x]
                 acc[y, x] += q * min(d * d, cap)
+
+
+@jit
+def _solve3(a00, a01, a02, a11, a12, a22, b0, b1, b2):
+    """``A theta = b`` for a symmetric positive definite 3x3 A, by Cramer's rule."""
+    c00 = a11 * a22 - a12 * a12
+    c01 = a02 * a12 - a01 * a22
+    c02 = a01 * a12 - a02 * a11
+    det = a00 * c00 + a01 * c01 + a02 * c02
+    c11 = a00 * a22 - a02 * a02
+    c12 = a01 * a02 - a00 * a12
+    c22 = a00 * a11 - a01 * a01
+    return ((c00 * b0 + c01 * b1 + c02 * b2) / det, (c01 * b0 + c11 * b1 + c12 * b2) / det,
+            (c02 * b0 + c12 * b1 + c22 * b2) / det)
+
+
+@jit
+def _falloff(p, light, center, radius):
+    """``|P - L_s|^2 / |P - L|^2``: L_s where the ray from P through ``light`` meets the sphere (``center``,
+    ``radius``) that P is inside."""
+    px, py, pz = p[0], p[1], p[2]
+    dx, dy, dz = light[0] - px, light[1] - py, light[2] - pz
+    dk = math.sqrt(dx * dx + dy * dy + dz * dz)
+    if dk <= 0.0:
+        return 1.0
+    ux, uy, uz = dx / dk, dy / dk, dz / dk
+    rx, ry, rz = px - center[0], py - center[1], pz - center[2]
+    b = rx * ux + ry * uy + rz * uz
+    c = rx * rx + ry * ry + rz * rz - radius * radius
+    t = -b + math.sqrt(max(b * b - c, 0.0))
+    return (t / dk) * (t / dk)
