@@ -98,6 +98,7 @@ DARK_FLOOR = 1e-4      # ... nor one below this fraction of the inner images' 99
 GAIN_PRIOR = 0.25      # each pixel's prediction may be scaled by a gain g; log g costs this x its weight
 INDIRECT_PRIOR = 1.0   # ... and carry light from other surfaces (_indirect_cost), its terms costing this,
 INDIRECT_SAMPLES = 24  # ... fitted where a pixel has at least this many samples (else the gain alone)
+SURROUNDINGS_PRIOR = 0.001  # ... and the light the surroundings (OUTER's mask outside) reach P with costs this
 GAIN_CLIP = 0.3        # ... all estimated from log mismatches clipped to this
 MIN_SAMPLES = 8        # fewer comparable samples than this: the pixel is left empty
 MIN_SHARE = 0.6        # a depth is judged only where this share of the pixel's samples reach the outer region
@@ -105,10 +106,11 @@ AGREE_RADIUS = 3       # a pixel below the confidence threshold (but at least ha
 AGREE_COUNT = 6        # ... least this many confident pixels of its (2 r + 1)^2 window on the same side of
 AGREE = 0.01           # ... the mask have a median depth within this (metres) of its own
 SEPARATION = 3         # coarse steps between the best depth and the alternatives the confidence weighs
-MIN_CONFIDENCE = 0.3   # default: pixels below this confidence are left empty
+MIN_CONFIDENCE = 0.4   # default: pixels below this confidence are left empty
 WINDOW = 5             # pixels (a side) whose mismatches are summed: noise averages, depth is smooth
 DISCONTINUITY = 0.02   # metres: window pixels farther in depth than this are another surface
 SUPPORT_TAU = 0.05     # a window pixel whose inner images' cosine with the centre's is c weighs exp(-(1 - c) / this)
+DENOISE_RADIUS = 1     # both datasets' luminances are averaged over this square radius (those weights) first
 MIN_LIGHTS = 8         # lights each dataset needs
 RANGE_MARGIN = 0.02    # the searched range stops this fraction of the inner radius inside the inner sphere
 
@@ -195,13 +197,8 @@ def recover_depth(outer: Dataset, inner: Dataset, *, z_range=None, min_confidenc
     check_pair(outer, inner)
     h, w = outer.height, outer.width
     geo = outer.triangulation.geometry
-    cout = outer.channels
-    lights = [light_set(outer.triangulation, [PointLight(p, np.ones(1))], cout) for p in inner.positions]
-    logobs, weight, logfloor, lum = _observations(inner)
-    stack = outer.images
-    if outer.clipped is not None and outer.clipped.any():  # a prediction from a clipped corner is NaN
-        stack = np.stack([outer.image(j) for j in range(len(outer.positions))])
-        stack[outer.clipped] = np.nan
+    lights = [light_set(outer.triangulation, [PointLight(p, np.ones(1))], 2) for p in inner.positions]
+    lum = _luminances(inner)
 
     z0, z1 = _search_range(outer.K, inner.center, inner.radius, h, w, z_range)
     span = z1 - z0
@@ -209,16 +206,22 @@ def recover_depth(outer: Dataset, inner: Dataset, *, z_range=None, min_confidenc
     total = coarse + levels * (REFINE + 1)
     radius = window // 2
     labels = (outer.mask.astype(np.int8) if outer.mask is not None else np.zeros((h, w), np.int8))
+    inside = labels > 0
     support = np.empty((h, w, window * window), np.float32)
-    _support(lum, labels, radius, SUPPORT_TAU, support)
+    _support(np.nan_to_num(lum, nan=0.0), labels, radius, SUPPORT_TAU, support)
+    smooth = min(DENOISE_RADIUS, radius)
+    _denoised(lum, support, radius, smooth)
+    logobs, weight, logfloor = _observations(lum)
     del lum
+    stack, around = _surroundings(outer, inner, support, radius, smooth)
 
     inner_pos = np.ascontiguousarray(inner.positions, np.float64)
     outer_c = np.ascontiguousarray(outer.center, np.float64)
     s0 = (outer.radius / inner.radius) ** 2  # the inverse-square factor at the centre
-    priors = np.array([GAIN_PRIOR, INDIRECT_PRIOR, INDIRECT_PRIOR])
-    res_r = np.empty((len(lights), h, w), np.float32)  # per inner light: log mismatch, and its weight
-    res_w = np.empty((len(lights), h, w), np.float32)
+    priors = np.array([GAIN_PRIOR, INDIRECT_PRIOR, INDIRECT_PRIOR, SURROUNDINGS_PRIOR])
+    res_r = np.empty((len(lights), h, w), np.float32)  # per inner light: log mismatch, its weight, and its
+    res_w = np.empty((len(lights), h, w), np.float32)  # surroundings term (_indirect_cost)
+    res_b = np.empty((len(lights), h, w), np.float32)
 
     def evaluate(z):
         nonlocal evaluations
@@ -229,11 +232,12 @@ def recover_depth(outer: Dataset, inner: Dataset, *, z_range=None, min_confidenc
         cnt = np.zeros((h, w), np.int16)
         for k, ls in enumerate(lights):
             pred, flags = depth_relight(stack, pts, geo, ls, planar=planar)
-            _residuals(pred, logobs[k], weight[k], logfloor, flags, res_r[k], res_w[k], wsum, cnt)
+            _residuals(pred, logobs[k], weight[k], logfloor, flags, around[k], inside, res_r[k], res_w[k], res_b[k],
+                       wsum, cnt)
         # the light from other surfaces, fitted per pixel (_indirect_cost); then each sample's truncated
         # squared mismatch after it
-        _indirect_cost(res_r, res_w, pts, inner_pos, outer_c, float(outer.radius), s0, priors, INDIRECT_SAMPLES,
-                       GAIN_CLIP, TRUNCATION * TRUNCATION, acc)
+        _indirect_cost(res_r, res_w, res_b, pts, inner_pos, outer_c, float(outer.radius), s0, priors,
+                       INDIRECT_SAMPLES, GAIN_CLIP, TRUNCATION * TRUNCATION, acc)
         evaluations += 1
         if progress is not None:
             progress(evaluations, total)
@@ -306,8 +310,58 @@ def recover_depth(outer: Dataset, inner: Dataset, *, z_range=None, min_confidenc
                        time.perf_counter() - t0, evaluations)
 
 
-def _observations(inner: Dataset):
-    """Per inner light, what its images are compared by.
+def _luminances(ds: Dataset) -> np.ndarray:
+    """Each image's luminance (N, H, W) float32, NaN where clipped or not finite (never compared)."""
+    lum = np.empty((len(ds.positions), ds.height, ds.width), np.float32)
+    for k in range(len(lum)):
+        lum[k] = ds.image(k).mean(axis=2)
+    lum[~np.isfinite(lum)] = np.nan
+    if ds.clipped is not None:
+        lum[ds.clipped] = np.nan
+    return lum
+
+
+def _denoised(lum, support, radius, smooth):
+    """``lum`` (N, H, W) float32, in place: each image averaged over the ``2 smooth + 1`` square around each
+    pixel, weighted by the ``support`` (:func:`_support`, of ``radius``; 0 across the mask's edge and between
+    unlike pixels); NaN pixels stay NaN and are left out of their neighbours' averages.
+
+    Monte-Carlo and sensor noise is independent from pixel to pixel and the depth signal is about 1 % per
+    centimetre: averaged before the comparison, the noise no longer sets a floor under every depth's cost.
+    """
+    if smooth <= 0:
+        return
+    out = np.empty(lum.shape[1:], np.float32)
+    for k in range(len(lum)):
+        _denoise_image(lum[k], support, radius, smooth, out)
+        lum[k] = out
+
+
+@jit
+def _denoise_image(img, support, radius, smooth, out):
+    """One image of :func:`_denoised` into ``out``."""
+    h, w = img.shape
+    side = 2 * radius + 1
+    for y in range(h):
+        for x in range(w):
+            c = img[y, x]
+            if c != c:
+                out[y, x] = c
+                continue
+            s = 0.0
+            n = 0.0
+            for yy in range(max(0, y - smooth), min(h, y + smooth + 1)):
+                for xx in range(max(0, x - smooth), min(w, x + smooth + 1)):
+                    v = img[yy, xx]
+                    if v == v:
+                        q = support[y, x, (yy - y + radius) * side + xx - x + radius]
+                        s += q * v
+                        n += q
+            out[y, x] = s / n if n > 0.0 else c
+
+
+def _observations(lum):
+    """Per inner light, what its images are compared by, from their luminances (N, H, W), NaN: never compared.
 
     Returns the log of each sample's luminance floored at the pixel's dark level (N, H, W) float32; each
     sample's weight (N, H, W) float32: its share of the pixel's brightest sample, 0 for a dark or clipped
@@ -315,20 +369,50 @@ def _observations(inner: Dataset):
     their light is mostly direct, which the inverse-square model holds for, where light from other
     surfaces (interreflections) does not scale with P's distance.
     """
-    n = len(inner.positions)
-    lum = np.empty((n, inner.height, inner.width), np.float32)
-    for k in range(n):
-        lum[k] = inner.image(k).mean(axis=2)
-    lum = np.nan_to_num(lum, nan=0.0, posinf=0.0, neginf=0.0)
-    if inner.clipped is not None:
-        lum[inner.clipped] = 0.0  # never compared
+    lum = np.nan_to_num(lum, nan=0.0)
     peak = lum.max(axis=0)
     level = float(np.percentile(lum, 99.5))
     floor = np.maximum(DARK_FRACTION * peak, DARK_FLOOR * max(level, 1e-30)).astype(np.float32)
     weight = np.where(lum > floor, lum / np.maximum(peak, 1e-30), 0.0).astype(np.float32)
     logfloor = np.log(floor).astype(np.float32)
     logobs = np.log(np.maximum(lum, floor)).astype(np.float32)
-    return logobs, weight, logfloor, lum
+    return logobs, weight, logfloor
+
+
+def _surroundings(outer: Dataset, inner: Dataset, support, radius, smooth):
+    """The outer dataset as the search relights it, and the surroundings' light under each inner light.
+
+    Returns the stack (N, H, W, 2): per outer light its luminance (NaN where clipped), averaged as the inner
+    images are (:func:`_denoised`), and, as a constant image, the mean luminance of the pixels outside OUTER's
+    mask (the table, the wall: the surroundings whose light reaches the object), float16 bits where the
+    dataset's images are and the values fit, else float32; and that mean under each inner light (N_inner,)
+    float64.  Without a mask both means are 0.
+    """
+    n = len(outer.positions)
+    region = ~outer.mask.astype(bool) if outer.mask is not None else None
+    if region is not None and not region.any():
+        region = None
+    lum = _luminances(outer)
+    around = np.array([_mean_in(li, region) for li in _luminances(inner)])
+    stack = np.empty((n, outer.height, outer.width, 2), np.float32)
+    for j in range(n):
+        stack[j, :, :, 1] = _mean_in(lum[j], region)
+    _denoised(lum, support, radius, smooth)
+    stack[..., 0] = lum
+    del lum
+    finite = stack[np.isfinite(stack)]
+    if getattr(outer.images, "dtype", None) == np.uint16 and (finite.size == 0 or np.abs(finite).max() <= 65504.0):
+        stack = stack.astype(np.float16).view(np.uint16)
+    return np.ascontiguousarray(stack), around
+
+
+def _mean_in(lum, region) -> float:
+    """The mean of ``lum``'s finite pixels in ``region`` (0 without one)."""
+    if region is None:
+        return 0.0
+    v = lum[region]
+    v = v[np.isfinite(v)]
+    return float(v.mean()) if v.size else 0.0
 
 
 def relighting_depth(result: "DepthResult", region) -> np.ndarray:
@@ -499,116 +583,136 @@ def _aggregate(acc, cnt, z, support, radius, gap):
 
 
 @jit
-def _residuals(pred, logobs, weight, logfloor, flags, r, wt, wsum, cnt):
-    """One inner light's log mismatch ``r`` and weight ``wt`` (0: not compared) per pixel; adds the weight
-    to ``wsum`` and counts the sample.
+def _residuals(pred, logobs, weight, logfloor, flags, around, inside, r, wt, rb, wsum, cnt):
+    """One inner light's log mismatch ``r``, weight ``wt`` (0: not compared) and surroundings term ``rb`` per
+    pixel; adds the weight to ``wsum`` and counts the sample.
 
-    pred (H, W, C) float32 the outer dataset's prediction (NaN: from a clipped sample); logobs (H, W) float32;
-    weight (H, W) float32 (0: not compared); logfloor (H, W) float32; flags (H, W) uint8 (nonzero: the ray
-    left the sampled region, was clamped or had no depth: not compared).
+    pred (H, W, 2) float32 the outer dataset's prediction (:func:`_surroundings`: luminance, NaN from a clipped
+    sample; the surroundings' luminance); logobs (H, W) float32; weight (H, W) float32 (0: not compared);
+    logfloor (H, W) float32; flags (H, W) uint8 (nonzero: the ray left the sampled region, was clamped or had
+    no depth: not compared); around: the surroundings' luminance under this inner light; inside (H, W) bool:
+    OUTER's mask.  ``rb`` is the predicted excess of light from the surroundings, ``(pred_1 - around) /
+    pred_0``, on the object (0 elsewhere: a pixel of the surroundings is part of their mean).
     """
-    h, w, c = pred.shape
+    h, w, _ = pred.shape
     for y in range(h):
         for x in range(w):
             r[y, x] = 0.0
             wt[y, x] = 0.0
+            rb[y, x] = 0.0
             q = weight[y, x]
             if flags[y, x] != 0 or q == 0.0:
                 continue
-            s = 0.0
-            for ch in range(c):
-                s += pred[y, x, ch]
-            s /= c
+            s = pred[y, x, 0]
             if s != s:
                 continue  # a clipped corner: not compared
             fl = logfloor[y, x]
             lp = math.log(s) if s > 0.0 else fl
             if lp < fl:
                 lp = fl
-            v = lp - logobs[y, x]
-            r[y, x] = v
+            r[y, x] = lp - logobs[y, x]
             wt[y, x] = q
+            if inside[y, x]:
+                rb[y, x] = (pred[y, x, 1] - around) / max(s, math.exp(fl))
             wsum[y, x] += q
             cnt[y, x] += 1
 
 
 @jit(parallel=True)
-def _indirect_cost(r, wt, pts, inner_pos, center, radius, s0, priors, min_samples, clip, cap, acc):
+def _indirect_cost(r, wt, rb, pts, inner_pos, center, radius, s0, priors, min_samples, clip, cap, acc):
     """Per pixel: fit the light from other surfaces to the samples' mismatches, and add the cost after it.
 
     The prediction scales all of the outer image's light by ``s_k = |P - L_s|^2 / |P - L_k|^2``, the light
-    from other surfaces too, which under the inner light is some other amount.  Per pixel, an amount n of
-    such light in the outer images, and t n under the inner lights, make the log mismatch of a sample of
-    brightness share ``w_k`` (of the pixel's brightest)
-        r_k = log g + (s_k n - t n) / (w_k peak):  r_k ~ theta0 + theta1 (1 / w_k - 1) + theta2 s_k / (s0 w_k)
-    theta0 is the gain (a uniform excess).  The thetas come from weighted least squares on the mismatches
-    clipped to ``clip``, each shrunk towards 0 by ``priors[i]`` x the samples' weight, which is also its cost;
-    each sample then costs ``min((r_k - x_k . theta)^2, cap)`` x its weight.  s_k takes L_s on the outer
-    light sphere (``center``, ``radius``); ``s0`` is its value at the centre.
+    from other surfaces too, which under the inner light is some other amount.  Per pixel, the log mismatch
+    of a sample of brightness share ``w_k`` (of the pixel's brightest) is fitted by
+        r_k ~ theta0 + theta1 (1 / w_k - 1) + theta2 s_k / (s0 w_k) + theta3 rb_k
+    theta0 is the gain (a uniform excess); theta1 and theta2 an amount of such light in the outer images
+    scaled by s_k less what the inner light gives, relative to the sample; rb_k (:func:`_residuals`) the
+    excess the prediction makes of the light the surroundings themselves show (the outer dataset's, relit
+    alike, less the inner's), relative to the sample, theta3 the share of it that reaches P.  The thetas
+    come from weighted least squares on the mismatches clipped to ``clip``, each shrunk towards 0 by
+    ``priors[i]`` x the samples' weight, which is also its cost; each sample then costs
+    ``min((r_k - x_k . theta)^2, cap)`` x its weight.  Below ``min_samples`` samples, the gain alone.  s_k
+    takes L_s on the outer light sphere (``center``, ``radius``); ``s0`` is its value at the centre.
 
-    r, wt (N, H, W) float32: log mismatches and weights (0: not compared); pts (H, W, 3) float32; inner_pos
-    (N, 3) float64; priors (3,) float64; acc (H, W) float32, added to.
+    r, wt, rb (N, H, W) float32: log mismatches, weights (0: not compared) and surroundings terms; pts (H, W, 3)
+    float32; inner_pos (N, 3) float64; priors (4,) float64; acc (H, W) float32, added to.
     """
     n, h, w = r.shape
-    # the normal equations, light by light (each light's plane is contiguous)
-    m = np.zeros((9, h, w))  # a00 a01 a02 a11 a12 a22 b0 b1 b2
-    ns = np.zeros((h, w), np.int32)
-    fall = np.empty((n, h, w), np.float32)  # each sample's x2 term, kept for its cost
-    for k in range(n):
-        for y in nb.prange(h):
-            for x in range(w):
+    p = 4
+    theta = np.zeros((h, w, p))
+    fall = np.empty((n, h, w), np.float32)  # each sample's s_k / (s0 w_k), kept for its cost
+    for y in nb.prange(h):
+        a = np.empty((p, p))
+        b = np.empty(p)
+        f = np.empty(p)
+        for x in range(w):
+            a[:, :] = 0.0
+            b[:] = 0.0
+            ns = 0
+            for k in range(n):
                 q = wt[k, y, x]
                 if q <= 0.0:
                     continue
-                x1 = 1.0 / q - 1.0
-                x2 = _falloff(pts[y, x], inner_pos[k], center, radius) / (s0 * q)
-                fall[k, y, x] = x2
+                fall[k, y, x] = _falloff(pts[y, x], inner_pos[k], center, radius) / (s0 * q)
+                f[0], f[1], f[2], f[3] = 1.0, 1.0 / q - 1.0, fall[k, y, x], rb[k, y, x]
                 v = min(max(r[k, y, x], -clip), clip)
-                ns[y, x] += 1
-                m[0, y, x] += q
-                m[1, y, x] += q * x1
-                m[2, y, x] += q * x2
-                m[3, y, x] += q * x1 * x1
-                m[4, y, x] += q * x1 * x2
-                m[5, y, x] += q * x2 * x2
-                m[6, y, x] += q * v
-                m[7, y, x] += q * x1 * v
-                m[8, y, x] += q * x2 * v
-    theta = np.zeros((3, h, w))
-    for y in nb.prange(h):
-        for x in range(w):
-            sw = m[0, y, x]
+                ns += 1
+                for i in range(p):
+                    b[i] += q * f[i] * v
+                    for j in range(i + 1):
+                        a[i, j] += q * f[i] * f[j]
+            sw = a[0, 0]
             if sw <= 0.0:
                 continue
-            if ns[y, x] >= min_samples:
-                t0, t1, t2 = _solve3(m[0, y, x] + priors[0] * sw, m[1, y, x], m[2, y, x], m[3, y, x] + priors[1] * sw,
-                                     m[4, y, x], m[5, y, x] + priors[2] * sw, m[6, y, x], m[7, y, x], m[8, y, x])
+            if ns >= min_samples:
+                for i in range(p):
+                    a[i, i] += priors[i] * sw
+                    for j in range(i):
+                        a[j, i] = a[i, j]
+                _solve_spd(a, b, theta[y, x])
             else:  # too few samples to tell the light from other surfaces from depth: the gain alone
-                t0, t1, t2 = m[6, y, x] / (sw * (1.0 + priors[0])), 0.0, 0.0
-            theta[0, y, x], theta[1, y, x], theta[2, y, x] = t0, t1, t2
-            acc[y, x] += sw * (priors[0] * t0 * t0 + priors[1] * t1 * t1 + priors[2] * t2 * t2)
-    for k in range(n):
-        for y in nb.prange(h):
+                theta[y, x, 0] = b[0] / (sw * (1.0 + priors[0]))
+            cost = 0.0
+            for i in range(p):
+                cost += priors[i] * theta[y, x, i] * theta[y, x, i]
+            acc[y, x] += sw * cost
+    for y in nb.prange(h):  # each sample's truncated cost after the fit
+        for k in range(n):
             for x in range(w):
                 q = wt[k, y, x]
-                if q <= 0.0:
-                    continue
-                d = r[k, y, x] - theta[0, y, x] - theta[1, y, x] * (1.0 / q - 1.0) - theta[2, y, x] * fall[k, y, x]
-                acc[y, x] += q * min(d * d, cap)
+                if q > 0.0:
+                    t = theta[y, x]
+                    d = r[k, y, x] - t[0] - t[1] * (1.0 / q - 1.0) - t[2] * fall[k, y, x] - t[3] * rb[k, y, x]
+                    acc[y, x] += q * min(d * d, cap)
 
 
 @jit
-def _solve3(a00, a01, a02, a11, a12, a22, b0, b1, b2):
-    """``A theta = b`` for a symmetric positive definite 3x3 A, by Cramer's rule."""
-    c00 = a11 * a22 - a12 * a12
-    c01 = a02 * a12 - a01 * a22
-    c02 = a01 * a12 - a02 * a11
-    det = a00 * c00 + a01 * c01 + a02 * c02
-    c11 = a00 * a22 - a02 * a02
-    c12 = a01 * a02 - a00 * a12
-    c22 = a00 * a11 - a01 * a01
-    return ((c00 * b0 + c01 * b1 + c02 * b2) / det, (c01 * b0 + c11 * b1 + c12 * b2) / det,
-            (c02 * b0 + c12 * b1 + c22 * b2) / det)
+def _solve_spd(a, b, out):
+    """``out`` = the solution of ``a x = b``, a symmetric positive definite (Cholesky; ``a`` and ``b`` are
+    overwritten)."""
+    p = len(b)
+    for j in range(p):
+        d = a[j, j]
+        for k in range(j):
+            d -= a[j, k] * a[j, k]
+        d = math.sqrt(max(d, 1e-300))
+        a[j, j] = d
+        for i in range(j + 1, p):
+            v = a[i, j]
+            for k in range(j):
+                v -= a[i, k] * a[j, k]
+            a[i, j] = v / d
+    for i in range(p):  # L y = b
+        v = b[i]
+        for k in range(i):
+            v -= a[i, k] * b[k]
+        b[i] = v / a[i, i]
+    for i in range(p - 1, -1, -1):  # L^T x = y
+        v = b[i]
+        for k in range(i + 1, p):
+            v -= a[k, i] * out[k]
+        out[i] = v / a[i, i]
 
 
 @jit
