@@ -209,11 +209,12 @@ def recover_depth(outer: Dataset, inner: Dataset, *, z_range=None, min_confidenc
     inside = labels > 0
     support = np.empty((h, w, window * window), np.float32)
     _support(np.nan_to_num(lum, nan=0.0), labels, radius, SUPPORT_TAU, support)
-    smooth = min(DENOISE_RADIUS, radius)
-    _denoised(lum, support, radius, smooth)
+    near = np.empty((h, w, (2 * DENOISE_RADIUS + 1) ** 2), np.float32)  # the averaging's weights
+    _support(np.nan_to_num(lum, nan=0.0), labels, DENOISE_RADIUS, SUPPORT_TAU, near)
+    _denoised(lum, near, DENOISE_RADIUS)
     logobs, weight, logfloor = _observations(lum)
     del lum
-    stack, around = _surroundings(outer, inner, support, radius, smooth)
+    stack, around = _surroundings(outer, inner, near, DENOISE_RADIUS)
 
     inner_pos = np.ascontiguousarray(inner.positions, np.float64)
     outer_c = np.ascontiguousarray(outer.center, np.float64)
@@ -321,43 +322,20 @@ def _luminances(ds: Dataset) -> np.ndarray:
     return lum
 
 
-def _denoised(lum, support, radius, smooth):
-    """``lum`` (N, H, W) float32, in place: each image averaged over the ``2 smooth + 1`` square around each
-    pixel, weighted by the ``support`` (:func:`_support`, of ``radius``; 0 across the mask's edge and between
+def _denoised(lum, support, radius):
+    """``lum`` (N, H, W) float32, in place: each image averaged over the ``2 radius + 1`` square around each
+    pixel, weighted by the ``support`` (:func:`_support` of that radius: 0 across the mask's edge and between
     unlike pixels); NaN pixels stay NaN and are left out of their neighbours' averages.
 
     Monte-Carlo and sensor noise is independent from pixel to pixel and the depth signal is about 1 % per
     centimetre: averaged before the comparison, the noise no longer sets a floor under every depth's cost.
     """
-    if smooth <= 0:
+    if radius <= 0:
         return
-    out = np.empty(lum.shape[1:], np.float32)
+    ones = np.ones(lum.shape[1:], np.float32)
     for k in range(len(lum)):
-        _denoise_image(lum[k], support, radius, smooth, out)
-        lum[k] = out
-
-
-@jit
-def _denoise_image(img, support, radius, smooth, out):
-    """One image of :func:`_denoised` into ``out``."""
-    h, w = img.shape
-    side = 2 * radius + 1
-    for y in range(h):
-        for x in range(w):
-            c = img[y, x]
-            if c != c:
-                out[y, x] = c
-                continue
-            s = 0.0
-            n = 0.0
-            for yy in range(max(0, y - smooth), min(h, y + smooth + 1)):
-                for xx in range(max(0, x - smooth), min(w, x + smooth + 1)):
-                    v = img[yy, xx]
-                    if v == v:
-                        q = support[y, x, (yy - y + radius) * side + xx - x + radius]
-                        s += q * v
-                        n += q
-            out[y, x] = s / n if n > 0.0 else c
+        total, weights = _aggregate(lum[k], ones, lum[k], support, radius, np.inf)  # NaN pixels: left out
+        lum[k] = np.where(weights > 0, total / np.maximum(weights, 1e-30), lum[k])
 
 
 def _observations(lum):
@@ -379,7 +357,7 @@ def _observations(lum):
     return logobs, weight, logfloor
 
 
-def _surroundings(outer: Dataset, inner: Dataset, support, radius, smooth):
+def _surroundings(outer: Dataset, inner: Dataset, support, radius):
     """The outer dataset as the search relights it, and the surroundings' light under each inner light.
 
     Returns the stack (N, H, W, 2): per outer light its luminance (NaN where clipped), averaged as the inner
@@ -397,7 +375,7 @@ def _surroundings(outer: Dataset, inner: Dataset, support, radius, smooth):
     stack = np.empty((n, outer.height, outer.width, 2), np.float32)
     for j in range(n):
         stack[j, :, :, 1] = _mean_in(lum[j], region)
-    _denoised(lum, support, radius, smooth)
+    _denoised(lum, support, radius)
     stack[..., 0] = lum
     del lum
     finite = stack[np.isfinite(stack)]
