@@ -207,14 +207,18 @@ def recover_depth(outer: Dataset, inner: Dataset, *, z_range=None, min_confidenc
     radius = window // 2
     labels = (outer.mask.astype(np.int8) if outer.mask is not None else np.zeros((h, w), np.int8))
     inside = labels > 0
+    region = ~inside if outer.mask is not None and not inside.all() else None  # the surroundings
+    around = np.array([_mean_in(li, region) for li in lum])  # their light under each inner light
     support = np.empty((h, w, window * window), np.float32)
-    _support(np.nan_to_num(lum, nan=0.0), labels, radius, SUPPORT_TAU, support)
     near = np.empty((h, w, (2 * DENOISE_RADIUS + 1) ** 2), np.float32)  # the averaging's weights
-    _support(np.nan_to_num(lum, nan=0.0), labels, DENOISE_RADIUS, SUPPORT_TAU, near)
+    known = np.nan_to_num(lum, nan=0.0)
+    _support(known, labels, radius, SUPPORT_TAU, support)
+    _support(known, labels, DENOISE_RADIUS, SUPPORT_TAU, near)
+    del known
     _denoised(lum, near, DENOISE_RADIUS)
     logobs, weight, logfloor = _observations(lum)
     del lum
-    stack, around = _surroundings(outer, inner, near, DENOISE_RADIUS)
+    stack = _outer_stack(outer, region, near, DENOISE_RADIUS)
 
     inner_pos = np.ascontiguousarray(inner.positions, np.float64)
     outer_c = np.ascontiguousarray(outer.center, np.float64)
@@ -357,21 +361,15 @@ def _observations(lum):
     return logobs, weight, logfloor
 
 
-def _surroundings(outer: Dataset, inner: Dataset, support, radius):
-    """The outer dataset as the search relights it, and the surroundings' light under each inner light.
-
-    Returns the stack (N, H, W, 2): per outer light its luminance (NaN where clipped), averaged as the inner
-    images are (:func:`_denoised`), and, as a constant image, the mean luminance of the pixels outside OUTER's
-    mask (the table, the wall: the surroundings whose light reaches the object), float16 bits where the
-    dataset's images are and the values fit, else float32; and that mean under each inner light (N_inner,)
-    float64.  Without a mask both means are 0.
+def _outer_stack(outer: Dataset, region, support, radius):
+    """The outer dataset as the search relights it: (N, H, W, 2), per outer light its luminance (NaN where
+    clipped), averaged as the inner images are (:func:`_denoised`), and, as a constant image, the mean
+    luminance of its pixels in ``region`` (the surroundings, outside OUTER's mask: the table and the wall
+    whose light reaches the object; 0 without one).  Float16 bits where the dataset's images are and the
+    values fit, else float32.
     """
     n = len(outer.positions)
-    region = ~outer.mask.astype(bool) if outer.mask is not None else None
-    if region is not None and not region.any():
-        region = None
     lum = _luminances(outer)
-    around = np.array([_mean_in(li, region) for li in _luminances(inner)])
     stack = np.empty((n, outer.height, outer.width, 2), np.float32)
     for j in range(n):
         stack[j, :, :, 1] = _mean_in(lum[j], region)
@@ -381,7 +379,7 @@ def _surroundings(outer: Dataset, inner: Dataset, support, radius):
     finite = stack[np.isfinite(stack)]
     if getattr(outer.images, "dtype", None) == np.uint16 and (finite.size == 0 or np.abs(finite).max() <= 65504.0):
         stack = stack.astype(np.float16).view(np.uint16)
-    return np.ascontiguousarray(stack), around
+    return np.ascontiguousarray(stack)
 
 
 def _mean_in(lum, region) -> float:
@@ -565,8 +563,8 @@ def _residuals(pred, logobs, weight, logfloor, flags, around, inside, r, wt, rb,
     """One inner light's log mismatch ``r``, weight ``wt`` (0: not compared) and surroundings term ``rb`` per
     pixel; adds the weight to ``wsum`` and counts the sample.
 
-    pred (H, W, 2) float32 the outer dataset's prediction (:func:`_surroundings`: luminance, NaN from a clipped
-    sample; the surroundings' luminance); logobs (H, W) float32; weight (H, W) float32 (0: not compared);
+    pred (H, W, 2) float32 the outer dataset's prediction (luminance, NaN from a clipped
+    sample; the surroundings' luminance: :func:`_outer_stack`); logobs (H, W) float32; weight (H, W) float32 (0: not compared);
     logfloor (H, W) float32; flags (H, W) uint8 (nonzero: the ray left the sampled region, was clamped or had
     no depth: not compared); around: the surroundings' luminance under this inner light; inside (H, W) bool:
     OUTER's mask.  ``rb`` is the predicted excess of light from the surroundings, ``(pred_1 - around) /
