@@ -253,7 +253,7 @@ class LightDetector:
             return out[:self.max_lights + 1]
         if sum(not d.extended for d in out) >= 2:
             _intensities_from_glows(lum, np.zeros((h, w), bool) if clipped is None else clipped, inside, out, med,
-                                    m["omega"])
+                                    m["omega"], self.lens)
         out.sort(key=lambda d: -float(d.intensity.sum()))
         return out
 
@@ -365,6 +365,10 @@ GLOW_ITERATIONS = 40
 BACKGROUND_GAP_PX = 3
 BACKGROUND_RINGS = 6
 INTEGRAL_PX = 8  # an unclipped light's intensity: the light within this many pixels of it
+# the lights' angular radius in the glows' fit: the one of these (degrees) that fits best, then a step either side
+SOURCE_RADII_DEG = (0.0, 0.5, 1.0, 1.5, 2.0, 3.0, 4.0)
+SOURCE_RADIUS_STEP = 0.25
+FOOTPRINT_SAMPLES = 160  # samples of a footprint (_footprint), at most
 
 
 def _disk(shape, center, radius):
@@ -400,17 +404,96 @@ def _fitted_rings(cores):
     return lo, [r + GLOW_RINGS for r in lo]
 
 
-def _glow_amplitudes(lum, clipped, points, cores, back):
+def _footprint(lens, pixel, radius_deg):
+    """(S, 2) pixels sampling, evenly over its solid angle, a disk of ``radius_deg`` about the direction seen
+    at ``pixel`` (u, v), shifted so that their mean is ``pixel``: the image of a round source there.  A
+    fisheye draws one elongated along the image circle and, with its distortion, shortened radially; 0 is a
+    point.  About two samples a square pixel, at most FOOTPRINT_SAMPLES."""
+    pixel = np.asarray(pixel, np.float64)
+    if radius_deg <= 0:
+        return pixel[None, :]
+    d = lens.unproject(pixel[None, :])[0]
+    if not np.all(np.isfinite(d)):
+        return pixel[None, :]
+    a = np.cross(d, [0.0, 0.0, 1.0]) if abs(d[2]) < 0.9 else np.cross(d, [1.0, 0.0, 0.0])
+    a /= np.linalg.norm(a)
+    b = np.cross(d, a)
+    t = math.tan(math.radians(radius_deg))
+    edge = lens.project(np.stack([d + t * a, d + t * b]))  # how many pixels the radius spans either way
+    span = float(np.nanmax(np.linalg.norm(edge - pixel, axis=1), initial=1.0))
+    n = int(min(FOOTPRINT_SAMPLES, max(16, math.ceil(2 * math.pi * span * span))))
+    k = np.arange(n) + 0.5  # a sunflower spiral: even over the disk's area, no jagged edge
+    rad, ang = np.sqrt(k / n), k * (math.pi * (3 - math.sqrt(5)))
+    pix = lens.project(d + t * (rad[:, None] * np.cos(ang)[:, None] * a + rad[:, None] * np.sin(ang)[:, None] * b))
+    pix = pix[np.all(np.isfinite(pix), axis=1)]
+    if len(pix) == 0:
+        return pixel[None, :]
+    return pix - pix.mean(0) + pixel
+
+
+def _glow_basis(px, py, footprints, reach):
+    """(J, P, K) hat functions of a radial profile (a knot every pixel, K = reach + 2) at pixels (px, py),
+    each light's averaged over its footprint's samples: a source's glow is the profile of a point spread
+    over the source."""
+    npix, k_n = len(px), reach + 2
+    basis = np.zeros((len(footprints), npix, k_n))
+    rows = np.arange(npix)
+    for j, fp in enumerate(footprints):
+        dist = np.hypot(px[None, :] - fp[:, :1], py[None, :] - fp[:, 1:])  # (S, P)
+        near = dist < reach
+        k = np.floor(dist[near]).astype(np.int64)
+        t = dist[near] - k
+        at = np.broadcast_to(rows, dist.shape)[near] * k_n + k
+        acc = np.bincount(at, 1.0 - t, npix * k_n) + np.bincount(at + 1, t, npix * k_n)
+        basis[j] = (acc / len(fp)).reshape(npix, k_n)
+    return basis
+
+
+def _fit_glow(basis, wgt, target):
+    """Amplitudes (the first 1) and a shared profile for ``basis`` by alternating least squares (from equal
+    amplitudes, at most GLOW_ITERATIONS rounds): (amplitudes, weighted residual), or None.
+
+    Both steps are solved through their normal equations, assembled from the per-light Gram blocks
+    ``B_j' B_l`` once: each round then costs nothing in the number of pixels."""
+    n_l, _, n_k = basis.shape
+    B = (basis * wgt[None, :, None]).transpose(0, 2, 1).reshape(n_l * n_k, -1)  # (J K, P)
+    gram = (B @ B.T).reshape(n_l, n_k, n_l, n_k).transpose(0, 2, 1, 3)        # (J, J, K, K)
+    proj = (B @ target).reshape(n_l, n_k)                                     # (J, K)
+    amp = np.ones(basis.shape[0])
+    settled = False
+    for round_ in range(GLOW_ITERATIONS + 1):
+        M = np.tensordot(np.outer(amp, amp), gram, 2)
+        rhs = amp @ proj
+        g = np.linalg.lstsq(M, rhs, rcond=1e-12)[0]
+        if settled or round_ == GLOW_ITERATIONS:
+            break
+        new = np.linalg.lstsq(gram @ g @ g, proj @ g, rcond=1e-12)[0]
+        if not (np.all(np.isfinite(new)) and new[0] > 0):
+            return None
+        new = new / new[0]
+        settled = bool(np.all(np.abs(new - amp) <= 1e-7 * np.abs(new)))
+        amp = new
+    if not np.all(amp > 0):
+        return None
+    return amp, float(target @ target - 2 * g @ rhs + g @ M @ g)
+
+
+def _glow_amplitudes(lum, clipped, points, cores, back, lens=None):
     """Each light's amplitude in one glow profile that all of them share, fitted to their pixels together.
 
     Every light of a probe is spread by the same optics, so outside the clipped cores the frame's excess
-    over the background is ``sum_j a_j g(|x - c_j|)``: one radial profile g (piecewise linear, a knot
-    every pixel) scaled by each light's energy a_j.  Fitted by alternating least squares (given the
-    amplitudes the profile is linear, and the other way round; from equal amplitudes, GLOW_ITERATIONS
-    rounds), each pixel weighted by the inverse of its shot noise, over each light's own background
-    ``back`` (:func:`_local_backgrounds`: a room is not even).  Where two lights' glows overlap (a close pair) each pixel's light is shared out between them, which
-    comparing each glow alone cannot do.  Returns the amplitudes (J,), the first light's 1, or None when
-    the pixels do not determine them.
+    over the background is ``sum_j a_j (g * F_j)(x)``: one radial profile g (piecewise linear, a knot
+    every pixel) spread over each light's footprint F_j and scaled by its energy a_j.  Fitted by
+    alternating least squares (:func:`_fit_glow`), each pixel weighted by the inverse of its shot noise,
+    over each light's own background ``back`` (:func:`_local_backgrounds`: a room is not even).  Where
+    two lights' glows overlap (a close pair) each pixel's light is shared out between them, which
+    comparing each glow alone cannot do.
+
+    The footprint is the image of a round source of one angular radius (:func:`_footprint`; a bulb or a
+    lamp is not a point), which a fisheye draws elongated near its image circle, so there the same glow
+    is wider.  The radius is the one of ``SOURCE_RADII_DEG`` (then a quarter step either side of the
+    best) whose fit leaves the least residual; without a lens, points.  Returns the amplitudes (J,), the
+    first light's 1, or None when the pixels do not determine them.
     """
     h, w = lum.shape
     reach = GLOW_REACH_PX
@@ -426,28 +509,32 @@ def _glow_amplitudes(lum, clipped, points, cores, back):
     py, px = np.divmod(pix, w)
     dist = np.stack([np.hypot(px - d.pixel[0], py - d.pixel[1]) for d in points])  # (J, P)
     e = lum.reshape(-1)[pix] - back[np.argmin(dist, axis=0)]
-    # the hat functions of each light's profile at every pixel: (J, P, K)
-    basis = np.zeros((len(points), len(pix), reach + 2))
-    rows = np.arange(len(pix))
-    for j in range(len(points)):
-        near = dist[j] < reach
-        k = np.floor(dist[j][near]).astype(int)
-        t = dist[j][near] - k
-        basis[j, rows[near], k] = 1.0 - t
-        basis[j, rows[near], k + 1] = t
     scale = max(float(np.max(e)), 1e-12)
     wgt = 1.0 / np.sqrt(np.maximum(e, 0.0) / scale + 1e-3)
     target = e * wgt
-    amp = np.ones(len(points))
-    for _ in range(GLOW_ITERATIONS):
-        A = np.tensordot(amp, basis, 1) * wgt[:, None]
-        g = np.linalg.lstsq(A, target, rcond=1e-10)[0]
-        C = np.einsum("jpk,k->pj", basis, g) * wgt[:, None]
-        new = np.linalg.lstsq(C, target, rcond=1e-10)[0]
-        if not (np.all(np.isfinite(new)) and new[0] > 0):
-            return None
-        amp = new / new[0]
-    return amp if np.all(amp > 0) else None
+    fits = {}
+
+    def fit(radius):
+        if radius not in fits:
+            fps = [_footprint(lens, d.pixel, radius) if lens is not None else np.asarray(d.pixel, float)[None]
+                   for d in points]
+            fits[radius] = _fit_glow(_glow_basis(px.astype(float), py.astype(float), fps, reach), wgt, target)
+        return fits[radius]
+
+    radii = SOURCE_RADII_DEG if lens is not None else (0.0,)
+    for radius in radii:
+        fit(radius)
+    done = {r: f for r, f in fits.items() if f is not None}
+    if not done:
+        return None
+    best = min(done, key=lambda r: done[r][1])
+    if lens is not None:
+        for radius in (best - SOURCE_RADIUS_STEP, best + SOURCE_RADIUS_STEP):
+            if radius > 0:
+                fit(radius)
+        done = {r: f for r, f in fits.items() if f is not None}
+        best = min(done, key=lambda r: done[r][1])
+    return done[best][0]
 
 
 def _core_radius(clipped, det, limit=40):
@@ -470,7 +557,7 @@ def _disk_energy(lum, omega, det, others, radius, back):
     return float(((lum[y0:y1, x0:x1] - back) * omega[y0:y1, x0:x1])[sel].sum())
 
 
-def _intensities_from_glows(lum, clipped, inside, dets, bgv, omega):
+def _intensities_from_glows(lum, clipped, inside, dets, bgv, omega, lens=None):
     """The intensities of a frame's point lights, measured alike (docs/method.md 5).
 
     An unclipped light's is the light in a disk of ``INTEGRAL_PX`` pixels about it, over its own
@@ -504,7 +591,7 @@ def _intensities_from_glows(lum, clipped, inside, dets, bgv, omega):
         return
     order = [ref] + [j for j in range(len(points)) if j != ref]
     amp = _glow_amplitudes(lum, clipped, [points[j] for j in order], [cores[j] for j in order],
-                           back[order])
+                           back[order], lens)
     if amp is None:
         return
     rel = {j: a * _omega_at(omega, points[j].pixel) / _omega_at(omega, points[ref].pixel)
