@@ -100,6 +100,7 @@ INDIRECT_PRIOR = 1.0   # ... and carry light from other surfaces (_indirect_cost
 INDIRECT_SAMPLES = 24  # ... fitted where a pixel has at least this many samples (else the gain alone)
 SURROUNDINGS_PRIOR = 0.001  # ... and the light the surroundings (OUTER's mask outside) reach P with costs this
 GAIN_CLIP = 0.3        # ... all estimated from log mismatches clipped to this
+PEAK_RANK = 4          # a pixel's brightest is its this-th brightest sample (a glossy highlight is a few)
 MIN_SAMPLES = 8        # fewer comparable samples than this: the pixel is left empty
 MIN_SHARE = 0.6        # a depth is judged only where this share of the pixel's samples reach the outer region
 AGREE_RADIUS = 3       # a pixel below the confidence threshold (but at least half of it) is kept when at
@@ -352,10 +353,11 @@ def _observations(lum):
     surfaces (interreflections) does not scale with P's distance.
     """
     lum = np.nan_to_num(lum, nan=0.0)
-    peak = lum.max(axis=0)
+    rank = min(PEAK_RANK, len(lum))
+    peak = np.partition(lum, len(lum) - rank, axis=0)[len(lum) - rank]
     level = float(np.percentile(lum, 99.5))
     floor = np.maximum(DARK_FRACTION * peak, DARK_FLOOR * max(level, 1e-30)).astype(np.float32)
-    weight = np.where(lum > floor, lum / np.maximum(peak, 1e-30), 0.0).astype(np.float32)
+    weight = np.where(lum > floor, np.minimum(lum / np.maximum(peak, 1e-30), 1.0), 0.0).astype(np.float32)
     logfloor = np.log(floor).astype(np.float32)
     logobs = np.log(np.maximum(lum, floor)).astype(np.float32)
     return logobs, weight, logfloor
