@@ -357,7 +357,8 @@ def _observations(lum):
     peak = np.partition(lum, len(lum) - rank, axis=0)[len(lum) - rank]
     level = float(np.percentile(lum, 99.5))
     floor = np.maximum(DARK_FRACTION * peak, DARK_FLOOR * max(level, 1e-30)).astype(np.float32)
-    weight = np.where(lum > floor, np.minimum(lum / np.maximum(peak, 1e-30), 1.0), 0.0).astype(np.float32)
+    share = lum / np.maximum(peak, 1e-30)
+    weight = np.where(lum > floor, np.minimum(share, 1.0 / np.maximum(share, 1e-30)), 0.0).astype(np.float32)
     logfloor = np.log(floor).astype(np.float32)
     logobs = np.log(np.maximum(lum, floor)).astype(np.float32)
     return logobs, weight, logfloor
