@@ -286,11 +286,14 @@ RBF_CLIPPED_GAIN = 1.0
 # (directions are each frame's own).  Bounds: twice the measured mean, 0.1 degree for the max.
 PROBE_INDEPENDENT_MEAN_DEG = {"moving_fisheye": 0.02, "pairs_omnidir": 0.085}
 PROBE_INDEPENDENT_MAX_DEG = 0.1
-# Their pair-ratio error (each light's detected / true intensity ratio to the frame's brightest, minus 1):
-# clipped lights compared by their glows at equal radii, measured 0.092 (moving_fisheye) and 0.178
-# (pairs_omnidir), was 1.17 and 0.36 with a Gaussian fitted to each glow.  Bound 0.25: a regression to a
-# PSF-shaped model fails it.
-PROBE_INDEPENDENT_RATIO = 0.25
+# Their pair-ratio error (each light's detected / true intensity ratio to the frame's brightest, minus 1),
+# clipped lights tied to unclipped ones by their glows: measured 0.032 on both, 0.062 and 0.036 with each
+# light's glow taken for a point's (the data's lights are disks 1 degree in radius).  Bound 0.05, the
+# target of the glow fit on independent PSFs.
+PROBE_INDEPENDENT_RATIO = 0.05
+# Round sources 1.5 degrees in radius at 10, 45 and 80 degrees from a fisheye's axis (test_detect.py):
+# ratio errors measured 0.005 and 0.034 with the footprints fitted, 0.036 and 0.091 with each glow a point's.
+PROBE_ROUND_SOURCES = 0.05
 
 # Depth from two light surfaces (vidcomp depth), analytic sphere before a wall: outer lights every
 # 9 degrees at 0.6 m, inner every 15 degrees at 0.35 m, exact images.  The depth signal is weak

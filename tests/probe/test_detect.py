@@ -211,3 +211,50 @@ def test_a_lossy_probe_keeps_its_clipped_cores(tmp_path):
     frames, _, _ = probe_frames(str(path))
     _, clipped = next(frames)
     assert np.mean(clipped[exact]) > 0.95 and clipped.sum() < 2 * exact.sum()
+
+
+def _round_source_probe(lens, lights, radius_deg, exposure, sub=4, room=0.005):
+    """An 8-bit sRGB probe of round sources (disks ``radius_deg`` in radius, each of total power its
+    intensity) cast through the lens ``sub`` x ``sub`` rays a pixel, blurred by a Gaussian core with a wide
+    lobe (a tenth of the energy) in pixel space."""
+    import cv2
+    w, h = lens.size
+    off = (np.arange(sub) + 0.5) / sub - 0.5
+    u, v = np.meshgrid(np.arange(w * sub) / sub, np.arange(h * sub) / sub)
+    u, v = u + off[0], v + off[0]
+    dirs = lens.unproject(np.stack([u, v], -1).reshape(-1, 2))
+    rad = np.zeros(len(dirs))
+    cap = 2 * math.pi * (1 - math.cos(math.radians(radius_deg)))  # the disk's solid angle
+    for d, inten in lights:
+        inside = np.nan_to_num(dirs @ d) >= math.cos(math.radians(radius_deg))
+        rad[inside] += inten / cap
+    lin = rad.reshape(h, sub, w, sub).mean(axis=(1, 3)) * exposure + room
+    lin = 0.9 * cv2.GaussianBlur(lin, (0, 0), 1.0) + 0.1 * cv2.GaussianBlur(lin, (0, 0), 6.0)
+    return encode_u8(np.repeat(lin[..., None], 3, axis=2).astype(np.float32), "srgb")
+
+
+def test_round_sources_near_the_image_circle_keep_their_ratios():
+    """Lamps are not points: a disk 1.5 degrees in radius is drawn round at a fisheye's centre and stretched
+    along the image circle near its edge, so there its glow is wider.  Two clipped lights (at 10 and 80
+    degrees from the axis) and a dim unclipped one keep their intensities relative to the brightest."""
+    from tolerances import PROBE_ROUND_SOURCES
+
+    from vidcomp.composite import decode_u8
+    lens = fisheye_lens(size=320)
+
+    def at(theta, phi):
+        t, p = math.radians(theta), math.radians(phi)
+        return np.array([math.sin(t) * math.cos(p), math.sin(t) * math.sin(p), math.cos(t)])
+
+    truth = [(at(10, 30), 1.0), (at(80, 200), 0.7), (at(45, 110), 0.02)]
+    u8 = _round_source_probe(lens, truth, 1.5, exposure=0.05)
+    clipped = np.any(u8 >= 255, axis=2)
+    dets = LightDetector(lens).detect(decode_u8(u8, "srgb"), clipped)
+    assert len(dets) == 3
+    ref = _match(dets, truth[0][0])[0]
+    assert ref.saturated and _match(dets, truth[1][0])[0].saturated and not _match(dets, truth[2][0])[0].saturated
+    for d, inten in truth[1:]:
+        det, e = _match(dets, d)
+        assert e < PROBE["max_deg"]
+        ratio = float(det.intensity.mean() / ref.intensity.mean()) / inten
+        assert abs(ratio - 1) < PROBE_ROUND_SOURCES, (inten, ratio)
