@@ -55,8 +55,15 @@ class ProbeStage:
         """Yield ``(index, detections, clipped_fraction)`` per frame (clipped: share of the image circle)."""
         inside = None
         held = []
+        told = False
         for i, (frame, clipped) in enumerate(self._frames):
             found = self.detector.detect(frame, clipped)
+            if not told and any(d.saturated and not d.extended for d in found):
+                told = True
+                log.warning("%s: frame %d has clipped lights: their intensities are estimated from their "
+                            "glows (within a few percent for lamps of one size, off by up to 1.5x where "
+                            "their sizes differ); for exact intensities shoot exposure brackets and merge "
+                            "them with vidcomp hdr-merge", self.spec, i)
             if len(found) > self.detector.max_lights:
                 log.warning("%s: frame %d shows more than %d light sources, more than a real scene's radiance "
                             "map does: a damaged frame? The previous frame's lights are kept", self.spec,
