@@ -53,7 +53,7 @@ def test_analytic_sphere_before_a_wall(brdf):
     assert np.percentile(err[on & found], 95) <= DEPTH_ANALYTIC_P95_MM
     # the wall: where its point is inside the searched range it is found as well as the sphere; where it
     # is not, a pixel is left empty, but for a few just past the range's end, found short and unsure
-    # (measured: 1 of 19,200 pixels, confidence 0.51)
+    # (measured: 8 of 19,200 pixels, confidence 0.49 at most)
     wall = ~on & found & _in_range(scene, truth)
     assert wall.any() and np.percentile(err[wall], 95) <= DEPTH_ANALYTIC_P95_MM
     guessed = found & ~_in_range(scene, truth)

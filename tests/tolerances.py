@@ -300,14 +300,14 @@ PROBE_ROUND_SOURCES = 0.05
 # (the log ratio of prediction to image moves ~1 % per centimetre), so the barycentric
 # interpolation of the outer images over 9-degree facets (biased by ~0.1 % inside a facet) and
 # the 5x5 window over the sphere's curvature leave millimetres.  Measured, Lambert / Phong:
-# coverage 0.865 / 0.865, median 2.12 / 2.36 mm, 95th percentile 10.6 / 10.9 mm, in-range wall
-# pixels 95th percentile 9.5 mm.  Bounds ~40 % above.
+# coverage 0.891 / 0.891, median 2.09 / 2.08 mm, 95th percentile 10.1 / 10.5 mm, in-range wall
+# pixels 95th percentile 6.5 mm; 8 pixels found outside the searched range.  Bounds ~40 % above.
 DEPTH_ANALYTIC_COVERAGE = 0.8
 DEPTH_ANALYTIC_MEDIAN_MM = 3.5
 DEPTH_ANALYTIC_P95_MM = 15.0
 # The rendered sample (12-degree outer and 15-degree inner sampling, 48 spp, a gold anisotropic
 # sphere whose highlights the outer facets do not resolve, interreflections): measured coverage
-# 0.475 at the default confidence, median 4.54 mm, 95th percentile 9.4 mm.  Its near-light
+# 0.558 at the default confidence, median 4.50 mm, 95th percentile 15.6 mm.  Its near-light
 # truths relit with the recovered depth (filled) against the renderer's depth: see
 # DEPTH_SAMPLE_RELIT_RATIO.  Bounds with margin for a regenerated sample's noise; the coverage bound
 # fails without the corroborated pixels (0.317 without them).
@@ -315,7 +315,7 @@ DEPTH_SAMPLE_COVERAGE = 0.40
 DEPTH_SAMPLE_MEDIAN_MM = 6.5
 DEPTH_SAMPLE_P95_MM = 18.0
 # ... relit: near lights (R/3) by the depth method with the recovered depth, filled for relighting
-# (vidcomp.shape.relighting_depth), against the renderer's depth: measured 0.941, 1.047, 1.047 times
+# (vidcomp.shape.relighting_depth), against the renderer's depth: measured 0.950, 1.015, 1.027 times
 # the error (19.3-27.0 levels).  Bound 1.2.
 DEPTH_SAMPLE_RELIT_RATIO = 1.2
 

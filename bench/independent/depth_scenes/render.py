@@ -1,0 +1,799 @@
+#!/usr/bin/env python3
+"""Independent Mitsuba 3 renderer of test scenes for the two-sphere depth method.
+
+    python render.py --scene H --out OUT [--spp 64] [--variant auto|llvm_ad_rgb|scalar_rgb]
+
+Writes (docs/formats.md sections 1-3):
+    OUT/outer/dataset.json, OUT/outer/img/light_XXX.exr, OUT/outer/mask.png   (281 lights, R = 0.60 m)
+    OUT/inner/dataset.json, OUT/inner/img/light_XXX.exr, OUT/inner/mask.png   ( 79 lights, R = 0.35 m)
+    OUT/depth_true.exr                 z-depth (metres) of every pixel, exact, pixel-centre rays
+    OUT/truth/near_k.json, near_k.exr  k = 0..3, one point light ~0.2 m from the object centre
+    OUT/scene_info.json                world layout, camera pose, analytic object list (for checks)
+
+World frame of the Mitsuba scene: y up, table top is the plane y = 0, wall is the plane
+z = C_z - WALL_DIST, camera on the +z side.  Every position written to the json files is in
+the OpenCV camera frame (x right, y down, z forward, metres), as formats.md section 1 asks.
+"""
+import argparse
+import glob
+import json
+import math
+import os
+import sys
+import time
+
+import numpy as np
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ASSETS = os.path.join(HERE, 'assets')
+
+# ----------------------------------------------------------------------------- constants
+W, H = 160, 120
+HFOV_DEG = 32.0
+CAM_DIST = 1.0
+CAM_ELEV_DEG = 10.0
+WALL_DIST = 0.80          # wall plane this far behind the object centre (along -z world)
+R_OUTER, N_OUTER = 0.60, 281
+R_INNER, N_INNER = 0.35, 79
+LIGHT_MIN_HEIGHT = 0.05   # lights at least 5 cm above the table top
+MAX_DEPTH = 8             # path tracer max depth (interreflections on)
+LIFT = 3e-4               # objects float 0.3 mm above the table (avoid coplanar faces)
+
+
+def pick_variant(requested):
+    """llvm_ad_rgb is ~4x faster than scalar_rgb here, but drjit's LLVM backend needs an
+    LLVM >= 16 shared library; the system's libLLVM-14/15 abort with 'Cannot select
+    fminimum'.  The Rust toolchain on this machine ships a full libLLVM 22, which works."""
+    if requested != 'auto' and requested != 'llvm_ad_rgb':
+        return requested
+    if 'DRJIT_LIBLLVM_PATH' not in os.environ:
+        cands = sorted(glob.glob('/root/.rustup/toolchains/*/lib/libLLVM.so.*'))
+        cands = [c for c in cands if os.path.getsize(c) > 10_000_000]
+        if cands:
+            os.environ['DRJIT_LIBLLVM_PATH'] = cands[0]
+    if 'DRJIT_LIBLLVM_PATH' in os.environ:
+        return 'llvm_ad_rgb'
+    if requested == 'llvm_ad_rgb':
+        return 'llvm_ad_rgb'
+    return 'scalar_rgb'
+
+
+# ----------------------------------------------------------------------------- geometry
+def rot_y(deg):
+    a = math.radians(deg)
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
+
+
+def orient(V, N, F):
+    """Make every triangle wind counter-clockwise as seen from the side its normals face."""
+    a, b, c = V[F[:, 0]], V[F[:, 1]], V[F[:, 2]]
+    fn = np.cross(b - a, c - a)
+    vn = N[F[:, 0]] + N[F[:, 1]] + N[F[:, 2]]
+    flip = (fn * vn).sum(1) < 0
+    F = F.copy()
+    F[flip] = F[flip][:, [0, 2, 1]]
+    return F
+
+
+def lathe_mesh(ys_ctrl, rs_ctrl, n_seg=160, n_prof=200):
+    """Closed solid of revolution about the local y axis, base at y = 0, smooth side."""
+    from scipy.interpolate import PchipInterpolator
+    prof = PchipInterpolator(ys_ctrl, rs_ctrl)
+    dprof = prof.derivative()
+    Ht = ys_ctrl[-1]
+    ys = np.linspace(0.0, Ht, n_prof)
+    rs = prof(ys)
+    dr = dprof(ys)
+    th = np.arange(n_seg) * 2 * np.pi / n_seg
+    ct, st = np.cos(th), np.sin(th)
+    V, N, F = [], [], []
+    # side rings
+    for j in range(n_prof):
+        nr, ny = 1.0 / math.hypot(1, dr[j]), -dr[j] / math.hypot(1, dr[j])
+        for i in range(n_seg):
+            V.append((rs[j] * ct[i], ys[j], rs[j] * st[i]))
+            N.append((nr * ct[i], ny, nr * st[i]))
+    for j in range(n_prof - 1):
+        for i in range(n_seg):
+            a = j * n_seg + i
+            b = (j + 1) * n_seg + i
+            c = j * n_seg + (i + 1) % n_seg
+            d = (j + 1) * n_seg + (i + 1) % n_seg
+            F += [(a, b, c), (c, b, d)]
+    # caps (flat normals, separate vertices -> sharp rim)
+    for y, r, ny in ((Ht, rs[-1], 1.0), (0.0, rs[0], -1.0)):
+        base = len(V)
+        V.append((0.0, y, 0.0)); N.append((0.0, ny, 0.0))
+        for i in range(n_seg):
+            V.append((r * ct[i], y, r * st[i])); N.append((0.0, ny, 0.0))
+        for i in range(n_seg):
+            F.append((base, base + 1 + i, base + 1 + (i + 1) % n_seg))
+    V, N, F = np.array(V), np.array(N), np.array(F, dtype=np.int64)
+    return V, N, F, prof
+
+
+def torus_mesh(R, r, n_u=160, n_v=64):
+    V, N, F = [], [], []
+    for i in range(n_u):
+        t = 2 * np.pi * i / n_u
+        for j in range(n_v):
+            p = 2 * np.pi * j / n_v
+            n = np.array([math.cos(p) * math.cos(t), math.sin(p), math.cos(p) * math.sin(t)])
+            V.append((R * math.cos(t) + r * n[0], r * n[1], R * math.sin(t) + r * n[2]))
+            N.append(tuple(n))
+    for i in range(n_u):
+        for j in range(n_v):
+            a = i * n_v + j
+            b = ((i + 1) % n_u) * n_v + j
+            c = i * n_v + (j + 1) % n_v
+            d = ((i + 1) % n_u) * n_v + (j + 1) % n_v
+            F += [(a, b, c), (c, b, d)]
+    return np.array(V), np.array(N), np.array(F, dtype=np.int64)
+
+
+def box_mesh(size, uv_scale=1.0):
+    """Axis-aligned box centred at the origin; per-face normals; UV = metres / uv_scale,
+    u along x for the faces that contain x (wood grain along the long axis)."""
+    sx, sy, sz = np.asarray(size) / 2
+    V, N, UV, F = [], [], [], []
+    faces = [  # normal, (axis_u, axis_v)
+        ((1, 0, 0), (2, 1)), ((-1, 0, 0), (2, 1)),
+        ((0, 1, 0), (0, 2)), ((0, -1, 0), (0, 2)),
+        ((0, 0, 1), (0, 1)), ((0, 0, -1), (0, 1)),
+    ]
+    half = np.array([sx, sy, sz])
+    for n, (au, av) in faces:
+        n = np.array(n, float)
+        k = int(np.argmax(np.abs(n)))
+        base = len(V)
+        for su, sv in ((-1, -1), (1, -1), (1, 1), (-1, 1)):
+            p = n * half
+            p[au] = su * half[au]
+            p[av] = sv * half[av]
+            V.append(p.copy()); N.append(n)
+            UV.append((p[au] / uv_scale + 0.5, p[av] / uv_scale + 0.5))
+        F += [(base, base + 1, base + 2), (base, base + 2, base + 3)]
+    V, N, F = np.array(V), np.array(N), np.array(F, dtype=np.int64)
+    return V, N, np.array(UV), F
+
+
+def write_obj(path, V, N, F, UV=None):
+    F = orient(V, N, F)
+    tmp = path + '.tmp'
+    with open(tmp, 'w') as f:
+        f.write('# written by indepG/render.py\n')
+        for v in V:
+            f.write('v %.9g %.9g %.9g\n' % tuple(v))
+        for n in N:
+            f.write('vn %.9g %.9g %.9g\n' % tuple(n))
+        if UV is not None:
+            for t in UV:
+                f.write('vt %.9g %.9g\n' % tuple(t))
+            for t in F + 1:
+                f.write('f %d/%d/%d %d/%d/%d %d/%d/%d\n' % (t[0], t[0], t[0], t[1], t[1], t[1], t[2], t[2], t[2]))
+        else:
+            for t in F + 1:
+                f.write('f %d//%d %d//%d %d//%d\n' % (t[0], t[0], t[1], t[1], t[2], t[2]))
+    os.replace(tmp, path)
+
+
+def place(V, N, R3, t):
+    return V @ R3.T + np.asarray(t), N @ R3.T
+
+
+# ----------------------------------------------------------------------------- textures
+def smooth_noise(shape, scales, seed):
+    rng = np.random.default_rng(seed)
+    from scipy.ndimage import gaussian_filter
+    out = np.zeros(shape)
+    for s, amp in scales:
+        n = gaussian_filter(rng.standard_normal(shape), s, mode='wrap')
+        out += amp * n / (n.std() + 1e-12)
+    return out
+
+
+def write_exr(path, arr):
+    import OpenImageIO as oiio
+    arr = np.asarray(arr, dtype=np.float32)
+    if arr.ndim == 2:        # OIIO's Python write_image misreads a 2-D array: give it (h, w, 1)
+        arr = arr[:, :, None]
+    arr = np.ascontiguousarray(arr)
+    h, w, c = arr.shape
+    spec = oiio.ImageSpec(w, h, c, oiio.FLOAT)
+    spec.attribute('compression', 'zip')
+    tmp = path[:-4] + '.tmp.exr'
+    out = oiio.ImageOutput.create(tmp)
+    if out is None or not out.open(tmp, spec):
+        raise RuntimeError('cannot write ' + path)
+    out.write_image(arr)
+    out.close()
+    inp = oiio.ImageInput.open(tmp)           # read back before it takes its name
+    back = np.asarray(inp.read_image(oiio.FLOAT)).reshape(h, w, c)
+    inp.close()
+    if not np.array_equal(back, arr, equal_nan=True):
+        raise RuntimeError('read-back mismatch writing ' + path)
+    os.replace(tmp, path)
+
+
+def make_textures():
+    os.makedirs(ASSETS, exist_ok=True)
+    # table: albedo 0.5 with a gentle +-8 % mottling (linear)
+    p = os.path.join(ASSETS, 'table_albedo.exr')
+    if not os.path.exists(p):
+        n = smooth_noise((1024, 1024), [(2.0, 0.5), (8.0, 1.0), (30.0, 0.7)], 7)
+        n = n / np.abs(n).max()
+        a = 0.5 * (1 + 0.08 * n)
+        tint = np.array([1.0, 0.97, 0.92])
+        write_exr(p, a[..., None] * tint[None, None, :])
+    # wood: growth rings + grain noise, warm brown (linear albedo about 0.15-0.45)
+    p = os.path.join(ASSETS, 'wood_albedo.exr')
+    if not os.path.exists(p):
+        S = 512
+        y, x = np.mgrid[0:S, 0:S] / S
+        warp = smooth_noise((S, S), [(20.0, 1.0)], 11) * 0.03
+        grain = smooth_noise((S, S), [(1.0, 1.0)], 12)
+        from scipy.ndimage import gaussian_filter1d
+        grain = gaussian_filter1d(grain, 12, axis=1)  # streaks along u (x)
+        grain /= grain.std()
+        d = np.hypot((y - 1.3) * 1.0, (x - 0.4) * 0.08) + warp
+        rings = 0.5 + 0.5 * np.sin(2 * np.pi * d * 18.0)
+        rings = rings ** 3
+        t = np.clip(0.55 + 0.35 * rings + 0.08 * grain, 0, 1)
+        light = np.array([0.50, 0.32, 0.16])
+        dark = np.array([0.20, 0.10, 0.045])
+        img = dark[None, None] + (light - dark)[None, None] * (1 - t)[..., None]
+        write_exr(p, img)
+
+
+def torus_segment_mesh(c, d, e, R, r, t_max, n_u=120, n_v=48):
+    """Open tube: the part |t| <= t_max of the torus with centre c, in the plane spanned by the
+    unit vectors d (t = 0) and e, centre line c + R (cos t d + sin t e), tube radius r.
+    Its open ends are meant to be buried inside another solid (scene I: the mug body)."""
+    c, d, e = (np.asarray(x, float) for x in (c, d, e))
+    nv = np.cross(d, e)
+    V, N, F = [], [], []
+    for i in range(n_u + 1):
+        t = -t_max + 2 * t_max * i / n_u
+        rad = math.cos(t) * d + math.sin(t) * e
+        for j in range(n_v):
+            p = 2 * np.pi * j / n_v
+            n = math.cos(p) * rad + math.sin(p) * nv
+            V.append(c + R * rad + r * n); N.append(n)
+    for i in range(n_u):
+        for j in range(n_v):
+            a = i * n_v + j
+            b = (i + 1) * n_v + j
+            cc = i * n_v + (j + 1) % n_v
+            dd = (i + 1) * n_v + (j + 1) % n_v
+            F += [(a, b, cc), (cc, b, dd)]
+    return np.array(V), np.array(N), np.array(F, dtype=np.int64)
+
+
+def make_stone_texture(path):
+    """Grey granite-like albedo for Mitsuba's analytic sphere, whose uv is (phi / 2 pi, theta / pi)
+    of the sphere's local frame (row v of the image = polar angle v pi).  The albedo is a 3-D
+    function of the direction (random Fourier modes), so there is no seam and no pinching at
+    the poles.  Linear albedo about 0.17-0.40."""
+    if os.path.exists(path):
+        return
+    Ht, Wt = 512, 1024
+    v, u = np.mgrid[0:Ht, 0:Wt]
+    th = (v + 0.5) / Ht * np.pi
+    ph = (u + 0.5) / Wt * 2 * np.pi
+    P = np.stack([np.sin(th) * np.cos(ph), np.sin(th) * np.sin(ph), np.cos(th)], -1).reshape(-1, 3)
+    rng = np.random.default_rng(31)
+
+    def band(n, flo, fhi):
+        dirs = rng.standard_normal((n, 3)); dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+        f = dirs * rng.uniform(flo, fhi, (n, 1))
+        ph0 = rng.uniform(0, 2 * np.pi, n)
+        out = np.cos(2 * np.pi * P @ f.T + ph0).sum(1)
+        return out / math.sqrt(n / 2)
+
+    low = band(24, 0.6, 1.4)
+    mid = band(64, 2.5, 5.0)
+    high = band(160, 10.0, 22.0)
+    a = 0.27 * (1 + 0.16 * low + 0.10 * mid)
+    dark = 1 / (1 + np.exp(-(high - 1.7) * 6))      # dark flecks
+    light = 1 / (1 + np.exp((high + 1.9) * 6))      # light flecks
+    a = a * (1 - 0.45 * dark) * (1 + 0.45 * light)
+    tint = np.array([1.0, 0.975, 0.94])
+    write_exr(path, (a.reshape(Ht, Wt)[..., None] * tint[None, None, :]).clip(0.02, 0.9))
+
+
+# ----------------------------------------------------------------------------- scenes
+def build_scene_geometry(name):
+    """Returns (objects, C). Each object: dict with mitsuba shape dict + analytic description
+    (world coordinates, metres)."""
+    os.makedirs(ASSETS, exist_ok=True)
+    make_textures()
+    objs = []
+    if name == 'H':
+        # aluminium vase, 0.25 m tall
+        ys = [0.0, 0.02, 0.07, 0.11, 0.16, 0.20, 0.23, 0.25]
+        rs = [0.040, 0.050, 0.064, 0.060, 0.038, 0.024, 0.026, 0.034]
+        V, N, F, prof = lathe_mesh(ys, rs)
+        vpos = np.array([-0.010, LIFT, -0.030])
+        V, N = place(V, N, np.eye(3), vpos)
+        f = os.path.join(ASSETS, 'H_vase.obj')
+        write_obj(f, V, N, F)
+        objs.append(dict(name='vase_Al', kind='lathe', base=vpos.tolist(), ys=ys, rs=rs,
+                         verts=V, mi={'type': 'obj', 'filename': f, 'face_normals': False,
+                                      'bsdf': {'type': 'roughconductor', 'material': 'Al',
+                                               'distribution': 'ggx', 'alpha': 0.2}}))
+        # chrome sphere, 0.08 m diameter
+        c = [0.095, 0.040 + LIFT, 0.050]
+        objs.append(dict(name='sphere_Cr', kind='sphere', center=c, radius=0.040,
+                         mi={'type': 'sphere', 'center': c, 'radius': 0.040,
+                             'bsdf': {'type': 'roughconductor', 'material': 'Cr',
+                                      'distribution': 'ggx', 'alpha': 0.1}}))
+        # copper box 0.07 m a side, turned 35 deg about the vertical
+        size = [0.07, 0.07, 0.07]
+        Rb = rot_y(35.0)
+        bpos = np.array([-0.090, 0.035 + LIFT, 0.050])
+        V, N, UV, F = box_mesh(size)
+        V, N = place(V, N, Rb, bpos)
+        f = os.path.join(ASSETS, 'H_box.obj')
+        write_obj(f, V, N, F, UV)
+        objs.append(dict(name='box_Cu', kind='box', center=bpos.tolist(), size=size, R=Rb.tolist(),
+                         verts=V, mi={'type': 'obj', 'filename': f, 'face_normals': True,
+                                      'bsdf': {'type': 'roughconductor', 'material': 'Cu',
+                                               'distribution': 'ggx', 'alpha': 0.3}}))
+    elif name == 'G':
+        # glazed ceramic jug/vase, 0.20 m tall: blue glaze = rough dielectric coating over diffuse
+        ys = [0.0, 0.015, 0.06, 0.11, 0.15, 0.18, 0.20]
+        rs = [0.042, 0.052, 0.060, 0.054, 0.036, 0.032, 0.038]
+        V, N, F, prof = lathe_mesh(ys, rs)
+        vpos = np.array([0.045, LIFT, -0.040])
+        V, N = place(V, N, np.eye(3), vpos)
+        f = os.path.join(ASSETS, 'G_vase.obj')
+        write_obj(f, V, N, F)
+        objs.append(dict(name='vase_glaze', kind='lathe', base=vpos.tolist(), ys=ys, rs=rs,
+                         verts=V, mi={'type': 'obj', 'filename': f, 'face_normals': False,
+                                      'bsdf': {'type': 'roughplastic', 'distribution': 'ggx',
+                                               'alpha': 0.06, 'int_ior': 1.5,
+                                               'diffuse_reflectance': {'type': 'rgb', 'value': [0.07, 0.22, 0.42]}}}))
+        # wooden block 0.12 x 0.05 x 0.07, procedural wood bitmap
+        size = [0.12, 0.05, 0.07]
+        Rb = rot_y(-20.0)
+        bpos = np.array([-0.085, 0.025 + LIFT, -0.020])
+        V, N, UV, F = box_mesh(size, uv_scale=0.15)
+        V, N = place(V, N, Rb, bpos)
+        f = os.path.join(ASSETS, 'G_wood.obj')
+        write_obj(f, V, N, F, UV)
+        objs.append(dict(name='block_wood', kind='box', center=bpos.tolist(), size=size, R=Rb.tolist(),
+                         verts=V, mi={'type': 'obj', 'filename': f, 'face_normals': True,
+                                      'bsdf': {'type': 'diffuse', 'reflectance': {
+                                          'type': 'bitmap', 'filename': os.path.join(ASSETS, 'wood_albedo.exr'),
+                                          'filter_type': 'bilinear', 'wrap_mode': 'repeat'}}}))
+        # gold sphere, 0.07 m diameter
+        c = [0.110, 0.035 + LIFT, 0.060]
+        objs.append(dict(name='sphere_Au', kind='sphere', center=c, radius=0.035,
+                         mi={'type': 'sphere', 'center': c, 'radius': 0.035,
+                             'bsdf': {'type': 'roughconductor', 'material': 'Au',
+                                      'distribution': 'ggx', 'alpha': 0.25}}))
+        # dark red rubber torus lying flat
+        Rt, rt = 0.036, 0.013
+        tpos = np.array([-0.030, rt + LIFT, 0.085])
+        V, N, F = torus_mesh(Rt, rt)
+        V, N = place(V, N, np.eye(3), tpos)
+        f = os.path.join(ASSETS, 'G_torus.obj')
+        write_obj(f, V, N, F)
+        objs.append(dict(name='torus_rubber', kind='torus', center=tpos.tolist(), R_major=Rt, r_minor=rt,
+                         verts=V, mi={'type': 'obj', 'filename': f, 'face_normals': False,
+                                      'bsdf': {'type': 'roughplastic', 'distribution': 'ggx',
+                                               'alpha': 0.4, 'int_ior': 1.5,
+                                               'diffuse_reflectance': {'type': 'rgb', 'value': [0.20, 0.018, 0.018]}}}))
+    elif name == 'I':
+        # (a) glossy white ceramic mug: lathed closed body (0.105 m tall, radius 0.040-0.044 m)
+        #     plus a torus-segment handle (one OBJ), white rough plastic, GGX alpha 0.1
+        ys = [0.0, 0.004, 0.02, 0.06, 0.095, 0.105]
+        rs = [0.037, 0.040, 0.0415, 0.043, 0.044, 0.0445]
+        V1, N1, F1, prof = lathe_mesh(ys, rs)
+        mbase = np.array([-0.088, LIFT, -0.030])
+        V1, N1 = place(V1, N1, np.eye(3), mbase)
+        hd = np.array([-math.cos(math.radians(20.0)), 0.0, math.sin(math.radians(20.0))])  # handle: left, a little toward the camera
+        he = np.array([0.0, 1.0, 0.0])
+        h_y, h_R, h_r, h_tmax = 0.055, 0.030, 0.0065, math.radians(110.0)
+        hc = mbase + np.array([0.0, h_y, 0.0]) + hd * (float(prof(h_y)) - 0.005)
+        V2, N2, F2 = torus_segment_mesh(hc, hd, he, h_R, h_r, h_tmax)
+        V = np.vstack([V1, V2]); N = np.vstack([N1, N2]); F = np.vstack([F1, F2 + len(V1)])
+        f = os.path.join(ASSETS, 'I_mug.obj')
+        write_obj(f, V, N, F)
+        objs.append(dict(name='mug_ceramic', kind='compound',
+                         parts=[dict(kind='lathe', base=mbase.tolist(), ys=ys, rs=rs),
+                                dict(kind='torus_seg', center=hc.tolist(), d=hd.tolist(), e=he.tolist(),
+                                     R_major=h_R, r_minor=h_r, t_max=h_tmax)],
+                         verts=V, mi={'type': 'obj', 'filename': f, 'face_normals': False,
+                                      'bsdf': {'type': 'roughplastic', 'distribution': 'ggx',
+                                               'alpha': 0.1, 'int_ior': 1.5,
+                                               'diffuse_reflectance': {'type': 'rgb', 'value': [0.80, 0.79, 0.76]}}}))
+        # (b) stack of three thin books (plain diffuse boards), 0.3 mm gaps between them
+        books = [  # name, size (x, y, z), centre x, z, turn about y (deg), linear albedo
+            ('book_green', [0.158, 0.024, 0.114], 0.064, -0.050, -12.0, [0.035, 0.14, 0.07]),
+            ('book_ochre', [0.140, 0.019, 0.098], 0.062, -0.047, -5.0, [0.42, 0.27, 0.05]),
+            ('book_slate', [0.115, 0.015, 0.080], 0.066, -0.052, -19.0, [0.20, 0.25, 0.33]),
+        ]
+        y0 = LIFT
+        for bname, size, bx, bz, turn, rgb in books:
+            Rb = rot_y(turn)
+            bpos = np.array([bx, y0 + size[1] / 2, bz])
+            y0 += size[1] + LIFT
+            V, N, UV, F = box_mesh(size)
+            V, N = place(V, N, Rb, bpos)
+            f = os.path.join(ASSETS, 'I_%s.obj' % bname)
+            write_obj(f, V, N, F, UV)
+            objs.append(dict(name=bname, kind='box', center=bpos.tolist(), size=size, R=Rb.tolist(),
+                             verts=V, mi={'type': 'obj', 'filename': f, 'face_normals': True,
+                                          'bsdf': {'type': 'diffuse', 'reflectance': {'type': 'rgb', 'value': rgb}}}))
+        # (c) grey granite-like stone sphere, 0.056 m diameter, diffuse with a procedural albedo,
+        #     in front of the book stack (hides part of it from the camera)
+        stex = os.path.join(ASSETS, 'I_stone_albedo.exr')
+        make_stone_texture(stex)
+        c = [0.035, 0.028 + LIFT, 0.058]
+        objs.append(dict(name='sphere_stone', kind='sphere', center=c, radius=0.028,
+                         mi={'type': 'sphere', 'center': c, 'radius': 0.028,
+                             'bsdf': {'type': 'diffuse', 'reflectance': {
+                                 'type': 'bitmap', 'filename': stex, 'filter_type': 'bilinear', 'wrap_mode': 'repeat'}}}))
+        # (d) satin brass cylinder, 0.042 m diameter x 0.175 m, rough conductor (GGX alpha 0.32)
+        #     with RGB brass constants, in front of the mug (hides part of it).  Its height also
+        #     lifts the object centre to y ~ 0.088 m, which keeps truth/near_2 (the low front
+        #     light, 0.22 m from the centre) above the 5 cm light floor.
+        ys = [0.0, 0.175]
+        rs = [0.021, 0.021]
+        V, N, F, _ = lathe_mesh(ys, rs, n_seg=160, n_prof=2)
+        cbase = np.array([-0.042, LIFT, 0.060])
+        V, N = place(V, N, np.eye(3), cbase)
+        f = os.path.join(ASSETS, 'I_cylinder.obj')
+        write_obj(f, V, N, F)
+        objs.append(dict(name='cylinder_brass', kind='lathe', base=cbase.tolist(), ys=ys, rs=rs,
+                         verts=V, mi={'type': 'obj', 'filename': f, 'face_normals': False,
+                                      'bsdf': {'type': 'roughconductor', 'distribution': 'ggx', 'alpha': 0.32,
+                                               'eta': {'type': 'rgb', 'value': [0.444, 0.527, 1.094]},
+                                               'k': {'type': 'rgb', 'value': [3.695, 2.765, 1.829]}}}))
+    else:
+        raise SystemExit('unknown scene ' + name)
+    # object centre: centre of the axis-aligned bounding box of all objects, rounded to 1 mm
+    pts = []
+    for o in objs:
+        if o['kind'] == 'sphere':
+            c, r = np.array(o['center']), o['radius']
+            pts += [c - r, c + r]
+        else:
+            pts.append(o['verts'])
+    pts = np.vstack([np.atleast_2d(p) for p in pts])
+    C = np.round((pts.min(0) + pts.max(0)) / 2, 3)
+    return objs, C
+
+
+def sdf_object(o, P):
+    """Approximate unsigned distance (m) from world points P (n,3) to the object's surface."""
+    P = np.atleast_2d(P)
+    if o['kind'] == 'sphere':
+        return np.abs(np.linalg.norm(P - np.array(o['center']), axis=1) - o['radius'])
+    if o['kind'] == 'box':
+        R = np.array(o['R'])
+        q = (P - np.array(o['center'])) @ R   # world -> local
+        h = np.array(o['size']) / 2
+        d = np.abs(q) - h
+        outside = np.linalg.norm(np.maximum(d, 0), axis=1)
+        inside = np.minimum(d.max(1), 0)
+        return np.abs(outside + inside)
+    if o['kind'] == 'torus':
+        q = P - np.array(o['center'])
+        rho = np.hypot(q[:, 0], q[:, 2])
+        return np.abs(np.hypot(rho - o['R_major'], q[:, 1]) - o['r_minor'])
+    if o['kind'] == 'lathe':
+        from scipy.interpolate import PchipInterpolator
+        prof = PchipInterpolator(o['ys'], o['rs'])
+        dprof = prof.derivative()
+        q = P - np.array(o['base'])
+        rho = np.hypot(q[:, 0], q[:, 2])
+        y = q[:, 1]
+        Ht = o['ys'][-1]
+        yc = np.clip(y, 0, Ht)
+        side = np.abs(rho - prof(yc)) / np.sqrt(1 + dprof(yc) ** 2)
+        side = np.where((y >= 0) & (y <= Ht), side, np.inf)
+        top = np.where(rho <= prof(Ht) + 1e-4, np.abs(y - Ht), np.inf)
+        bot = np.where(rho <= prof(0.0) + 1e-4, np.abs(y), np.inf)
+        return np.minimum(np.minimum(side, top), bot)
+    if o['kind'] == 'torus_seg':
+        return np.abs(_torus_seg_axis_dist(o, P) - o['r_minor'])
+    if o['kind'] == 'compound':
+        return np.min([sdf_object(q, P) for q in o['parts']], axis=0)
+    raise ValueError(o['kind'])
+
+
+def _torus_seg_axis_dist(o, P):
+    """Distance from P to the centre line (arc |t| <= t_max) of a torus segment."""
+    c, d, e = (np.array(o[k], float) for k in ('center', 'd', 'e'))
+    q = np.atleast_2d(P) - c
+    t = np.clip(np.arctan2(q @ e, q @ d), -o['t_max'], o['t_max'])
+    cl = o['R_major'] * (np.cos(t)[:, None] * d + np.sin(t)[:, None] * e)
+    return np.linalg.norm(q - cl, axis=1)
+
+
+def inside_object(o, P):
+    """True where world points P lie inside the (closed) object."""
+    P = np.atleast_2d(P)
+    if o['kind'] == 'sphere':
+        return np.linalg.norm(P - np.array(o['center']), axis=1) < o['radius']
+    if o['kind'] == 'box':
+        q = (P - np.array(o['center'])) @ np.array(o['R'])
+        return np.all(np.abs(q) < np.array(o['size']) / 2, axis=1)
+    if o['kind'] == 'torus':
+        q = P - np.array(o['center'])
+        rho = np.hypot(q[:, 0], q[:, 2])
+        return np.hypot(rho - o['R_major'], q[:, 1]) < o['r_minor']
+    if o['kind'] == 'lathe':
+        from scipy.interpolate import PchipInterpolator
+        prof = PchipInterpolator(o['ys'], o['rs'])
+        q = P - np.array(o['base'])
+        rho = np.hypot(q[:, 0], q[:, 2])
+        y = q[:, 1]
+        Ht = o['ys'][-1]
+        return (y > 0) & (y < Ht) & (rho < prof(np.clip(y, 0, Ht)))
+    if o['kind'] == 'torus_seg':
+        return _torus_seg_axis_dist(o, P) < o['r_minor']
+    if o['kind'] == 'compound':
+        return np.any([inside_object(q, P) for q in o['parts']], axis=0)
+    raise ValueError(o['kind'])
+
+
+def camera_pose(C):
+    e = math.radians(CAM_ELEV_DEG)
+    O = C + CAM_DIST * np.array([0.0, math.sin(e), math.cos(e)])
+    f = (C - O) / np.linalg.norm(C - O)
+    right = np.cross(f, [0.0, 1.0, 0.0]); right /= np.linalg.norm(right)
+    down = np.cross(f, right)
+    R_cw = np.stack([right, down, f])   # rows: OpenCV camera axes in world coords
+    return O, R_cw
+
+
+def intrinsics():
+    fx = (W / 2) / math.tan(math.radians(HFOV_DEG) / 2)
+    return dict(fx=fx, fy=fx, cx=W / 2 - 0.5, cy=H / 2 - 0.5)
+
+
+def sphere_cap_points(C, R, n, min_world_y):
+    """n points spread evenly (Fibonacci spiral, equal-area) over the part of the sphere
+    |p - C| = R with world y >= min_world_y."""
+    ymin = (min_world_y - C[1]) / R
+    ymin = max(-1.0, ymin)
+    golden = math.pi * (3 - math.sqrt(5))
+    out = []
+    for i in range(n):
+        y = 1 - (i + 0.5) / n * (1 - ymin)
+        s = math.sqrt(max(0.0, 1 - y * y))
+        phi = i * golden
+        out.append(C + R * np.array([s * math.cos(phi), y, s * math.sin(phi)]))
+    return np.array(out)
+
+
+def near_lights(C):
+    dirs = [(-1.0, 0.9, 1.0),    # upper left front
+            (1.0, 1.1, 0.0),     # upper right
+            (0.15, -0.12, 1.0),  # low front
+            (-0.6, 1.6, -0.8)]   # high back-left
+    dist = [0.20, 0.20, 0.22, 0.20]
+    rel = [0.12, 0.12, 0.12, 0.35]   # intensity relative to one dataset light (back light: brighter)
+    out = []
+    for d, r, k in zip(dirs, dist, rel):
+        d = np.array(d) / np.linalg.norm(d)
+        out.append((C + r * d, k))
+    return out
+
+
+def mi_scene_dict(objs, C, spp, with_env=True, only_objects=False):
+    import mitsuba as mi
+    T = mi.ScalarTransform4f
+    O, _ = camera_pose(C)
+    d = {'type': 'scene'}
+    d['integrator'] = {'type': 'path', 'max_depth': MAX_DEPTH, 'rr_depth': MAX_DEPTH, 'hide_emitters': True}
+    d['sensor'] = {
+        'type': 'perspective', 'fov': HFOV_DEG, 'fov_axis': 'x',
+        'near_clip': 0.01, 'far_clip': 100.0,
+        'to_world': T().look_at(origin=O.tolist(), target=C.tolist(), up=[0, 1, 0]),
+        'film': {'type': 'hdrfilm', 'width': W, 'height': H, 'rfilter': {'type': 'box'},
+                 'pixel_format': 'rgb', 'component_format': 'float32'},
+        'sampler': {'type': 'multijitter', 'sample_count': spp},
+    }
+    if not only_objects:
+        zw = C[2] - WALL_DIST
+        # table top: y = 0, x in [-1.5, 1.5], z from the wall to 2 m in front of it... 2.9 m
+        d['table'] = {'type': 'rectangle',
+                      'to_world': T().translate([0, 0, zw + 1.45]) @ T().rotate([1, 0, 0], -90) @ T().scale([1.5, 1.45, 1]),
+                      'bsdf': {'type': 'diffuse', 'reflectance': {
+                          'type': 'bitmap', 'filename': os.path.join(ASSETS, 'table_albedo.exr'),
+                          'filter_type': 'bilinear'}}}
+        d['wall'] = {'type': 'rectangle',
+                     'to_world': T().translate([0, 1.0, zw]) @ T().scale([1.5, 1.0, 1]),
+                     'bsdf': {'type': 'diffuse', 'reflectance': {'type': 'rgb', 'value': 0.65}}}
+        d['light'] = {'type': 'point', 'position': [0.0, 1.0, 0.0],
+                      'intensity': {'type': 'rgb', 'value': 1.0}}
+    for o in objs:
+        d[o['name']] = dict(o['mi'])
+    return d
+
+
+def cam_from_world(P, O, R_cw):
+    return (np.atleast_2d(P) - O) @ R_cw.T
+
+
+def world_from_cam(Pc, O, R_cw):
+    return np.atleast_2d(Pc) @ R_cw + O
+
+
+# ----------------------------------------------------------------------------- main
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument('--scene', required=True, choices=['H', 'G', 'I'])
+    ap.add_argument('--out', required=True)
+    ap.add_argument('--spp', type=int, default=64)
+    ap.add_argument('--variant', default='auto')
+    ap.add_argument('--intensity', type=float, default=None,
+                    help='Mitsuba point-light intensity (W/sr, white) of the dataset light')
+    ap.add_argument('--parts', default='depth,outer,inner,truth',
+                    help='comma list of what to (re)write: depth,outer,inner,truth (default all)')
+    ap.add_argument('--calibrate', action='store_true',
+                    help='only print object-pixel statistics for a few outer lights at I=1')
+    args = ap.parse_args()
+
+    variant = pick_variant(args.variant)
+    import mitsuba as mi
+    import drjit as dr
+    mi.set_variant(variant)
+    mi.set_log_level(mi.LogLevel.Warn)
+
+    # default dataset-light intensity per scene (chosen with --calibrate, see report)
+    I_DS = {'H': 0.3, 'G': 1.0, 'I': 1.5}[args.scene] if args.intensity is None else args.intensity
+
+    objs, C = build_scene_geometry(args.scene)
+    O, R_cw = camera_pose(C)
+    K = intrinsics()
+    Km = np.array([[K['fx'], 0, K['cx']], [0, K['fy'], K['cy']], [0, 0, 1.0]])
+
+    t0 = time.time()
+    scene = mi.load_dict(mi_scene_dict(objs, C, args.spp))
+    obj_scene = mi.load_dict(mi_scene_dict(objs, C, args.spp, only_objects=True))
+    params = mi.traverse(scene)
+    print('scene loaded in %.2f s, variant %s, C = %s, O = %s' % (time.time() - t0, variant, C, O))
+
+    Pt = mi.Point3f if variant.startswith('llvm') else mi.ScalarPoint3f
+    Col = mi.Color3f if variant.startswith('llvm') else mi.ScalarColor3f
+
+    def render(pos_world, inten, seed):
+        params['light.position'] = Pt(*[float(x) for x in pos_world])
+        params['light.intensity.value'] = Col(inten, inten, inten)
+        params.update()
+        img = np.array(mi.render(scene, spp=args.spp, seed=seed), dtype=np.float32)
+        if img.shape != (H, W, 3) or not np.all(np.isfinite(img)):
+            raise RuntimeError('bad render (shape %s or non-finite values)' % (img.shape,))
+        return img
+
+    # --- exact geometry: pixel-centre rays built from K (OpenCV convention) ---------------
+    uu, vv = np.meshgrid(np.arange(W, dtype=np.float64), np.arange(H, dtype=np.float64))
+    dc = np.stack([uu.ravel(), vv.ravel(), np.ones(W * H)], 1) @ np.linalg.inv(Km).T   # z = 1
+    dcn = dc / np.linalg.norm(dc, axis=1, keepdims=True)
+    dw = dcn @ R_cw                                                                  # world dirs
+
+    def trace(sc):
+        if variant.startswith('llvm'):
+            ray = mi.Ray3f(o=mi.Point3f(*[float(x) for x in O]),
+                           d=mi.Vector3f(dw[:, 0].astype(np.float32), dw[:, 1].astype(np.float32), dw[:, 2].astype(np.float32)))
+            si = sc.ray_intersect(ray)
+            t = np.array(si.t, dtype=np.float64)
+            ok = np.array(si.is_valid(), dtype=bool)
+        else:
+            t = np.full(W * H, np.inf); ok = np.zeros(W * H, bool)
+            for i in range(W * H):
+                si = sc.ray_intersect(mi.Ray3f(mi.ScalarPoint3f(*O), mi.ScalarVector3f(*dw[i])))
+                ok[i] = si.is_valid(); t[i] = si.t
+        t = np.where(ok, t, np.inf)
+        return t, ok
+
+    t_full, ok_full = trace(scene)
+    t_obj, ok_obj = trace(obj_scene)
+    zdepth = np.where(ok_full, t_full * dcn[:, 2], np.inf).reshape(H, W).astype(np.float32)
+    mask = (ok_obj & (np.abs(t_obj - t_full) < 1e-5)).reshape(H, W)
+
+    if args.calibrate:
+        pts = sphere_cap_points(C, R_OUTER, N_OUTER, LIGHT_MIN_HEIGHT)
+        stats = []
+        for i in range(0, N_OUTER, 14):
+            t = time.time()
+            img = render(pts[i], 1.0, i)
+            m = img[mask].max(1)
+            stats.append((i, time.time() - t, m.max(), np.percentile(m, 99.5), np.percentile(m, 99), m.mean()))
+            print('light %3d  %.2fs  max %.3f  p99.5 %.3f  p99 %.3f  mean %.4f' % stats[-1])
+        s = np.array(stats)
+        print('median over lights: max %.3f p99.5 %.3f p99 %.3f mean %.4f' % tuple(np.median(s[:, 2:], 0)))
+        return
+
+    out = os.path.abspath(args.out)
+    for sub in ('outer/img', 'inner/img', 'truth'):
+        os.makedirs(os.path.join(out, sub), exist_ok=True)
+    parts = set(args.parts.split(','))
+    if 'depth' in parts:
+        write_exr(os.path.join(out, 'depth_true.exr'), zdepth)
+
+    from PIL import Image
+    Cc = cam_from_world(C, O, R_cw)[0]
+    meta_common = {
+        'renderer': 'Mitsuba %s, variant %s, path tracer max_depth %d, no Russian roulette, %d spp, box pixel filter, multijitter sampler'
+                    % (mi.__version__, variant, MAX_DEPTH, args.spp),
+        'light_source': {'type': 'isotropic point light (Mitsuba "point")', 'mitsuba_intensity_W_per_sr_rgb': [I_DS] * 3,
+                         'note': 'every image of outer/ and inner/ was rendered with this same source; '
+                                 'per-light "intensity" is therefore 1.0 (relative) throughout'},
+        'world_to_camera': {'R': R_cw.tolist(), 'camera_centre_world': O.tolist(),
+                            'note': 'p_cam = R (p_world - camera_centre_world); world: y up, table top y = 0'},
+    }
+    timings = []
+    for tag, Rs, Ns, seed0 in (('outer', R_OUTER, N_OUTER, 0), ('inner', R_INNER, N_INNER, 100000)):
+        if tag not in parts:
+            continue
+        dd = os.path.join(out, tag)
+        Image.fromarray((mask * 255).astype(np.uint8), mode='L').save(os.path.join(dd, 'mask.png'))
+        pts = sphere_cap_points(C, Rs, Ns, LIGHT_MIN_HEIGHT)
+        lights = []
+        for i, p in enumerate(pts):
+            t = time.time()
+            img = render(p, I_DS, seed0 + i)
+            rel = 'img/light_%03d.exr' % i
+            write_exr(os.path.join(dd, rel), img)
+            timings.append(time.time() - t)
+            pc = cam_from_world(p, O, R_cw)[0]
+            lights.append({'image': rel, 'position': [round(float(x), 9) for x in pc], 'intensity': 1.0})
+            if i % 40 == 0:
+                print('%s %3d/%d  %.2f s/image' % (tag, i, Ns, timings[-1]), flush=True)
+        ds = {'format': 'vidcomp.dataset/1', 'width': W, 'height': H,
+              'intrinsics': {k: float(v) for k, v in K.items()},
+              'color': 'linear',
+              'light_surface': {'kind': 'sphere', 'center': [round(float(x), 9) for x in Cc], 'radius': Rs},
+              'lights': lights,
+              'mask': 'mask.png'}
+        ds.update(meta_common)
+        tmp = os.path.join(dd, 'dataset.json.tmp')
+        with open(tmp, 'w') as f:
+            json.dump(ds, f, indent=1)
+        os.replace(tmp, os.path.join(dd, 'dataset.json'))
+
+    truth_info = []
+    for k, (p, rel) in enumerate(near_lights(C)):
+        if 'truth' not in parts:
+            break
+        img = render(p, I_DS * rel, 200000 + k)
+        write_exr(os.path.join(out, 'truth', 'near_%d.exr' % k), img)
+        pc = cam_from_world(p, O, R_cw)[0]
+        lj = {'lights': [{'type': 'point', 'position': [round(float(x), 9) for x in pc], 'intensity': rel}]}
+        with open(os.path.join(out, 'truth', 'near_%d.json' % k), 'w') as f:
+            json.dump(lj, f, indent=1)
+        truth_info.append({'file': 'near_%d.json' % k, 'position_cam': pc.tolist(), 'position_world': p.tolist(),
+                           'distance_from_centre': float(np.linalg.norm(p - C)), 'intensity_relative': rel,
+                           'mitsuba_intensity_W_per_sr': I_DS * rel})
+
+    info = {'scene': args.scene, 'object_centre_world': C.tolist(), 'object_centre_cam': Cc.tolist(),
+            'camera_centre_world': O.tolist(), 'R_world_to_cam': R_cw.tolist(), 'K': K,
+            'hfov_deg': HFOV_DEG, 'camera_distance': CAM_DIST, 'camera_elevation_deg': CAM_ELEV_DEG,
+            'table_top_world_y': 0.0, 'wall_world_z': float(C[2] - WALL_DIST), 'wall_distance_behind_centre': WALL_DIST,
+            'light_min_world_y': LIGHT_MIN_HEIGHT, 'spp': args.spp, 'variant': variant, 'max_depth': MAX_DEPTH,
+            'dataset_light_mitsuba_intensity_W_per_sr': I_DS,
+            'seconds_per_image_mean': float(np.mean(timings)) if timings else None, 'truth': truth_info,
+            'objects': [{k: v for k, v in o.items() if k not in ('verts', 'mi')} for o in objs]}
+    ip = os.path.join(out, 'scene_info.json')
+    if os.path.exists(ip):   # keep what a partial run did not redo
+        old = json.load(open(ip))
+        if not truth_info:
+            info['truth'] = old.get('truth', [])
+        if not timings:
+            info['seconds_per_image_mean'] = old.get('seconds_per_image_mean')
+    with open(ip + '.tmp', 'w') as f:
+        json.dump(info, f, indent=1)
+    os.replace(ip + '.tmp', ip)
+    print('done: %d dataset images, %.3f s/image (render + write), total %.1f s'
+          % (len(timings), np.mean(timings) if timings else float('nan'), time.time() - t0))
+
+
+if __name__ == '__main__':
+    main()
