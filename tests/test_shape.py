@@ -199,3 +199,17 @@ def test_cli_fill_gives_every_mask_pixel_a_depth(tmp_path):
     fitted = mask & ~kept & np.isfinite(res.fit)
     assert fitted.sum() > 50
     np.testing.assert_allclose(filled[fitted], res.fit[fitted], rtol=1e-6)
+
+
+def test_a_highlight_does_not_make_the_diffuse_samples_dark():
+    """A glossy pixel: a diffuse falloff under 20 lights and one highlight 50 times brighter.  Its reference
+    level is its 4th-brightest sample, so the diffuse samples are compared (a level set by the highlight
+    would leave only the highlight) and the highlight weighs less than the light around it."""
+    from vidcomp.shape import DARK_FRACTION, _observations
+    diffuse = np.linspace(1.0, 0.3, 20)
+    lum = np.append(diffuse, 50.0).astype(np.float32)[:, None, None]
+    _, weight, logfloor = _observations(lum)
+    w = weight[:, 0, 0]
+    assert np.all(w[:20] > 0)
+    assert np.isclose(np.exp(logfloor[0, 0]), DARK_FRACTION * diffuse[2], rtol=1e-5)
+    assert 0 < w[20] < w[:20].min()

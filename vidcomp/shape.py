@@ -14,14 +14,17 @@ its ray where the two agree best.
 
 The comparison
     A sample is one inner light at one pixel, compared when its luminance
-    is at least ``DARK_FRACTION`` of the pixel's brightest (dimmer light is
-    mostly from other surfaces, which does not scale with P's distance) and
-    not clipped.  Its mismatch is ``r = log(pred) - log(obs)`` (pred floored
+    is at least ``DARK_FRACTION`` of the pixel's reference level, its
+    ``PEAK_RANK``-th brightest sample (dimmer light is mostly from other
+    surfaces, which does not scale with P's distance; a glossy highlight,
+    bright under a few lights only, does not set the level) and not
+    clipped.  Its mismatch is ``r = log(pred) - log(obs)`` (pred floored
     at that level, so light where the outer dataset predicts shadow counts
     fully), its cost ``min(r^2, TRUNCATION^2)`` (a highlight the outer
     triangles interpolate badly, or one the pixel's footprint averages
     differently under a nearer light, costs no more than a small
-    mismatch), weighted by its share of the pixel's brightest.  Rays that
+    mismatch), weighted by its share of the reference level (the inverse
+    of that share above it: a highlight counts less).  Rays that
     leave the outer surface's sampled region are not compared.
 The gain and the light from other surfaces
     Light from other surfaces does not follow the inverse square (a
@@ -29,7 +32,7 @@ The gain and the light from other surfaces
     prediction comes out too bright, and by more where a sample's own
     direct light is dim.  Each pixel's log mismatches are therefore fitted
     by ``theta0 + theta1 (1 / w_k - 1) + theta2 s_k / (s0 w_k)`` (w_k the
-    sample's share of the pixel's brightest, s_k its inverse-square
+    sample's weight, its share of the pixel's reference level, s_k its inverse-square
     factor, s0 that factor at the centre: an amount of such light in the
     outer images scaled by s_k, less what the inner light gives, relative
     to the sample), each theta shrunk towards 0 by a prior that is also
@@ -93,14 +96,14 @@ LEVELS = 3             # refinement rounds, each a quarter of the previous spaci
 REFINE = 8             # depths per refinement round besides its centre: offsets -1, -0.75, ..., 1 spacing
 TRUNCATION = 0.15      # largest cost of one sample, as a log ratio (a factor 1.16); chosen with
 DARK_FRACTION = 0.2    # ... this (bench/depth.md): an inner sample below this fraction of the pixel's
-                       # brightest is not compared
+                       # reference level (PEAK_RANK) is not compared
 DARK_FLOOR = 1e-4      # ... nor one below this fraction of the inner images' 99.5th percentile
 GAIN_PRIOR = 0.25      # each pixel's prediction may be scaled by a gain g; log g costs this x its weight
 INDIRECT_PRIOR = 1.0   # ... and carry light from other surfaces (_indirect_cost), its terms costing this,
 INDIRECT_SAMPLES = 24  # ... fitted where a pixel has at least this many samples (else the gain alone)
 SURROUNDINGS_PRIOR = 0.001  # ... and the light the surroundings (OUTER's mask outside) reach P with costs this
 GAIN_CLIP = 0.3        # ... all estimated from log mismatches clipped to this
-PEAK_RANK = 4          # a pixel's brightest is its this-th brightest sample (a glossy highlight is a few)
+PEAK_RANK = 4          # a pixel's reference level is its this-th brightest sample (a glossy highlight is a few)
 MIN_SAMPLES = 8        # fewer comparable samples than this: the pixel is left empty
 MIN_SHARE = 0.6        # a depth is judged only where this share of the pixel's samples reach the outer region
 AGREE_RADIUS = 3       # a pixel below the confidence threshold (but at least half of it) is kept when at
@@ -347,10 +350,12 @@ def _observations(lum):
     """Per inner light, what its images are compared by, from their luminances (N, H, W), NaN: never compared.
 
     Returns the log of each sample's luminance floored at the pixel's dark level (N, H, W) float32; each
-    sample's weight (N, H, W) float32: its share of the pixel's brightest sample, 0 for a dark or clipped
-    sample (never compared); and the log of the dark level (H, W) float32.  Bright samples weigh more:
-    their light is mostly direct, which the inverse-square model holds for, where light from other
-    surfaces (interreflections) does not scale with P's distance.
+    sample's weight (N, H, W) float32: its share of the pixel's reference level (its PEAK_RANK-th
+    brightest sample), or the inverse of that share above it, 0 for a dark or clipped sample (never
+    compared); and the log of the dark level (H, W) float32.  Bright samples weigh more: their light is
+    mostly direct, which the inverse-square model holds for, where light from other surfaces
+    (interreflections) does not scale with P's distance.  A highlight above the level (a glossy lobe
+    lights a pixel under a few lights only) weighs less: the outer triangles interpolate it worst.
     """
     lum = np.nan_to_num(lum, nan=0.0)
     rank = min(PEAK_RANK, len(lum))
@@ -603,7 +608,7 @@ def _indirect_cost(r, wt, rb, pts, inner_pos, center, radius, s0, priors, min_sa
 
     The prediction scales all of the outer image's light by ``s_k = |P - L_s|^2 / |P - L_k|^2``, the light
     from other surfaces too, which under the inner light is some other amount.  Per pixel, the log mismatch
-    of a sample of brightness share ``w_k`` (of the pixel's brightest) is fitted by
+    of a sample of weight ``w_k`` (its share of the pixel's reference level) is fitted by
         r_k ~ theta0 + theta1 (1 / w_k - 1) + theta2 s_k / (s0 w_k) + theta3 rb_k
     theta0 is the gain (a uniform excess); theta1 and theta2 an amount of such light in the outer images
     scaled by s_k less what the inner light gives, relative to the sample; rb_k (:func:`_residuals`) the
