@@ -1,7 +1,9 @@
 """Light detection time per 640x640 probe frame, on one core, as a ratio to cv2.GaussianBlur of the same frame.
 
-Frames: 8 lights with glow on a dim environment, noise, black border (the
-synthetic probe of the tests).  Target: under 5 ms per frame.
+Frames: 0, 1 or 8 lights with glow on a dim environment, noise, black border (the
+synthetic probe of the tests).  Target: under 5 ms per frame.  And frames of 3
+lights of which one is clipped (its intensity from the glows' joint fit, each
+light a round source of the radius that fits best): the probe's slow path.
 
     python bench/probe_speed.py
 """
@@ -33,6 +35,15 @@ def main():
             lum = frame[..., 1].copy()
             tb, _ = timeit(lambda: cv2.GaussianBlur(lum, (0, 0), det.sigma), repeat=15)
             print(f"| {n} | {model} | {1e3 * t:.2f} +- {1e3 * s:.2f} | {1e3 * tb:.2f} | {t / tb:.1f} |", flush=True)
+        dirs = [d / np.linalg.norm(d) for d in rng.normal(size=(3, 3)) + [0, 0, 1.5]]
+        frame = render_probe(lens, [(dirs[0], 40.0), (dirs[1], 0.5), (dirs[2], 0.2)], rng=rng)
+        clipped = frame.max(axis=2) >= 1.0
+        frame = np.minimum(frame, 1.0)
+        det.detect(frame, clipped)
+        t, s = timeit(lambda: det.detect(frame, clipped), repeat=15)
+        lum = frame[..., 1].copy()
+        tb, _ = timeit(lambda: cv2.GaussianBlur(lum, (0, 0), det.sigma), repeat=15)
+        print(f"| 3, 1 clipped | {model} | {1e3 * t:.2f} +- {1e3 * s:.2f} | {1e3 * tb:.2f} | {t / tb:.1f} |", flush=True)
 
 
 if __name__ == "__main__":

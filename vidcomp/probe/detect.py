@@ -437,15 +437,18 @@ def _glow_basis(px, py, footprints, reach):
     over the source."""
     npix, k_n = len(px), reach + 2
     basis = np.zeros((len(footprints), npix, k_n))
-    rows = np.arange(npix)
     for j, fp in enumerate(footprints):
-        dist = np.hypot(px[None, :] - fp[:, :1], py[None, :] - fp[:, 1:])  # (S, P)
+        centre = fp.mean(0)
+        spread = float(np.max(np.hypot(*(fp - centre).T)))
+        cols = np.flatnonzero(np.hypot(px - centre[0], py - centre[1]) < reach + spread)  # the pixels it reaches
+        dist = np.hypot(px[cols][None, :] - fp[:, :1], py[cols][None, :] - fp[:, 1:])  # (S, P_j)
         near = dist < reach
         k = np.floor(dist[near]).astype(np.int64)
         t = dist[near] - k
-        at = np.broadcast_to(rows, dist.shape)[near] * k_n + k
-        acc = np.bincount(at, 1.0 - t, npix * k_n) + np.bincount(at + 1, t, npix * k_n)
-        basis[j] = (acc / len(fp)).reshape(npix, k_n)
+        at = np.broadcast_to(np.arange(len(cols)), dist.shape)[near] * k_n + k
+        size = len(cols) * k_n
+        acc = np.bincount(at, 1.0 - t, size) + np.bincount(at + 1, t, size)
+        basis[j, cols] = (acc / len(fp)).reshape(len(cols), k_n)
     return basis
 
 
