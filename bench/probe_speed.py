@@ -41,9 +41,13 @@ def main():
         frame = np.minimum(frame, 1.0)
         det.detect(frame, clipped)
         t, s = timeit(lambda: det.detect(frame, clipped), repeat=15)
+        points = LightDetector(lens, round_sources=False)
+        tp, sp = timeit(lambda: points.detect(frame, clipped), repeat=15)
         lum = frame[..., 1].copy()
         tb, _ = timeit(lambda: cv2.GaussianBlur(lum, (0, 0), det.sigma), repeat=15)
         print(f"| 3, 1 clipped | {model} | {1e3 * t:.2f} +- {1e3 * s:.2f} | {1e3 * tb:.2f} | {t / tb:.1f} |", flush=True)
+        print(f"| 3, 1 clipped, glows as points | {model} | {1e3 * tp:.2f} +- {1e3 * sp:.2f} | {1e3 * tb:.2f} | "
+              f"{tp / tb:.1f} |", flush=True)
 
 
 if __name__ == "__main__":

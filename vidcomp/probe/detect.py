@@ -35,9 +35,12 @@ import cv2
 import numpy as np
 from skimage.segmentation import watershed
 
+from .._jit import make_jit
 from ..errors import InputError
 
 __all__ = ["Detection", "LightDetector"]
+
+jit = make_jit("probe/detect.py")
 
 LUMA = np.array([0.2126, 0.7152, 0.0722], np.float32)
 # more detections than this in one frame are not a scene's lights but a damaged frame: a decoder conceals
@@ -96,6 +99,8 @@ class LightDetector:
     min_separation_deg : float        local maxima closer than this are one light
     extended_deg : float              components whose equivalent diameter exceeds this are extended sources
     saturation : float                encoded values at or above this (0..1) are clipped
+    round_sources : bool              clipped lights' glows fitted as round sources of the best-fitting angular
+                                      radius (:func:`_glow_amplitudes`); False: as points, up to 4 x faster
     max_lights : int                  a frame with more lights than this is not a scene but damage (see
                                       :meth:`detect`): detection stops there, so its cost stays bounded
     device : str                      'cpu' (OpenCV), or a torch device ('cuda', 'cpu' through torch is
@@ -110,6 +115,7 @@ class LightDetector:
     extended_deg: float = 8.0
     saturation: float = 0.995
     max_lights: int = MAX_LIGHTS
+    round_sources: bool = True
     device: str = "cpu"               # 'cpu': OpenCV; a torch device: filter, threshold, labels through kornia
     _maps: dict = field(default_factory=dict, repr=False)
 
@@ -253,7 +259,7 @@ class LightDetector:
             return out[:self.max_lights + 1]
         if sum(not d.extended for d in out) >= 2:
             _intensities_from_glows(lum, np.zeros((h, w), bool) if clipped is None else clipped, inside, out, med,
-                                    m["omega"], self.lens)
+                                    m["omega"], self.lens if self.round_sources else None)
         out.sort(key=lambda d: -float(d.intensity.sum()))
         return out
 
@@ -365,9 +371,11 @@ GLOW_ITERATIONS = 40
 BACKGROUND_GAP_PX = 3
 BACKGROUND_RINGS = 6
 INTEGRAL_PX = 8  # an unclipped light's intensity: the light within this many pixels of it
-# the lights' angular radius in the glows' fit: the one of these (degrees) that fits best, then a step either side
-SOURCE_RADII_DEG = (0.0, 0.5, 1.0, 1.5, 2.0, 3.0, 4.0)
-SOURCE_RADIUS_STEP = 0.25
+# the lights' angular radius in the glows' fit (degrees): the one that fits best, found by descending from
+# SOURCE_RADIUS_START in these steps, within 0 (points) to SOURCE_RADIUS_MAX
+SOURCE_RADIUS_START = 1.0
+SOURCE_RADIUS_STEPS = (0.5, 0.25)
+SOURCE_RADIUS_MAX = 4.0
 FOOTPRINT_SAMPLES = 160  # samples of a footprint (_footprint), at most
 
 
@@ -441,20 +449,32 @@ def _glow_basis(px, py, footprints, reach):
         centre = fp.mean(0)
         spread = float(np.max(np.hypot(*(fp - centre).T)))
         cols = np.flatnonzero(np.hypot(px - centre[0], py - centre[1]) < reach + spread)  # the pixels it reaches
-        dist = np.hypot(px[cols][None, :] - fp[:, :1], py[cols][None, :] - fp[:, 1:])  # (S, P_j)
-        near = dist < reach
-        k = np.floor(dist[near]).astype(np.int64)
-        t = dist[near] - k
-        at = np.broadcast_to(np.arange(len(cols)), dist.shape)[near] * k_n + k
-        size = len(cols) * k_n
-        acc = np.bincount(at, 1.0 - t, size) + np.bincount(at + 1, t, size)
-        basis[j, cols] = (acc / len(fp)).reshape(len(cols), k_n)
+        part = np.zeros((len(cols), k_n))
+        _hat_sums(np.ascontiguousarray(px[cols], np.float64), np.ascontiguousarray(py[cols], np.float64),
+                  np.ascontiguousarray(fp[:, 0], np.float64), np.ascontiguousarray(fp[:, 1], np.float64),
+                  float(reach), part)
+        basis[j, cols] = part
     return basis
 
 
-def _fit_glow(basis, wgt, target):
+@jit
+def _hat_sums(px, py, fx, fy, reach, out):
+    """out[p, k] += the hat function of knot k at the distance from pixel p to each footprint sample, over
+    the samples' number (their mean)."""
+    share = 1.0 / len(fx)
+    for s in range(len(fx)):
+        for p in range(len(px)):
+            d = math.sqrt((px[p] - fx[s]) ** 2 + (py[p] - fy[s]) ** 2)
+            if d < reach:
+                k = int(d)
+                t = d - k
+                out[p, k] += (1.0 - t) * share
+                out[p, k + 1] += t * share
+
+
+def _fit_glow(basis, wgt, target, amp=None):
     """Amplitudes (the first 1) and a shared profile for ``basis`` by alternating least squares (from equal
-    amplitudes, at most GLOW_ITERATIONS rounds): (amplitudes, weighted residual), or None.
+    amplitudes, or from ``amp``, at most GLOW_ITERATIONS rounds): (amplitudes, weighted residual), or None.
 
     Both steps are solved through their normal equations, assembled from the per-light Gram blocks
     ``B_j' B_l`` once: each round then costs nothing in the number of pixels."""
@@ -462,23 +482,34 @@ def _fit_glow(basis, wgt, target):
     B = (basis * wgt[None, :, None]).transpose(0, 2, 1).reshape(n_l * n_k, -1)  # (J K, P)
     gram = (B @ B.T).reshape(n_l, n_k, n_l, n_k).transpose(0, 2, 1, 3)        # (J, J, K, K)
     proj = (B @ target).reshape(n_l, n_k)                                     # (J, K)
-    amp = np.ones(basis.shape[0])
+    amp = np.ones(basis.shape[0]) if amp is None else np.asarray(amp, np.float64)
     settled = False
     for round_ in range(GLOW_ITERATIONS + 1):
         M = np.tensordot(np.outer(amp, amp), gram, 2)
         rhs = amp @ proj
-        g = np.linalg.lstsq(M, rhs, rcond=1e-12)[0]
+        g = _ridge_solve(M, rhs)
         if settled or round_ == GLOW_ITERATIONS:
             break
-        new = np.linalg.lstsq(gram @ g @ g, proj @ g, rcond=1e-12)[0]
+        new = _ridge_solve(gram @ g @ g, proj @ g)
         if not (np.all(np.isfinite(new)) and new[0] > 0):
             return None
         new = new / new[0]
-        settled = bool(np.all(np.abs(new - amp) <= 1e-7 * np.abs(new)))
+        settled = bool(np.all(np.abs(new - amp) <= 1e-6 * np.abs(new)))
         amp = new
     if not np.all(amp > 0):
         return None
     return amp, float(target @ target - 2 * g @ rhs + g @ M @ g)
+
+
+def _ridge_solve(M, b):
+    """M x = b for a symmetric positive semi-definite M, by Cholesky with a ridge of 1e-12 of its mean
+    diagonal: the profile's knots that no pixel reaches (zero rows) come out 0."""
+    ridge = 1e-12 * max(float(np.trace(M)) / len(M), 1e-300)
+    try:
+        c = np.linalg.cholesky(M + ridge * np.eye(len(M)))
+    except np.linalg.LinAlgError:
+        return np.linalg.lstsq(M, b, rcond=1e-12)[0]
+    return np.linalg.solve(c.T, np.linalg.solve(c, b))
 
 
 def _glow_amplitudes(lum, clipped, points, cores, back, lens=None):
@@ -494,8 +525,8 @@ def _glow_amplitudes(lum, clipped, points, cores, back, lens=None):
 
     The footprint is the image of a round source of one angular radius (:func:`_footprint`; a bulb or a
     lamp is not a point), which a fisheye draws elongated near its image circle, so there the same glow
-    is wider.  The radius is the one of ``SOURCE_RADII_DEG`` (then a quarter step either side of the
-    best) whose fit leaves the least residual; without a lens, points.  Returns the amplitudes (J,), the
+    is wider.  The radius is the one whose fit leaves the least residual, found by descending from
+    ``SOURCE_RADIUS_START`` in ``SOURCE_RADIUS_STEPS``; without a lens, points.  Returns the amplitudes (J,), the
     first light's 1, or None when the pixels do not determine them.
     """
     h, w = lum.shape
@@ -521,23 +552,27 @@ def _glow_amplitudes(lum, clipped, points, cores, back, lens=None):
         if radius not in fits:
             fps = [_footprint(lens, d.pixel, radius) if lens is not None else np.asarray(d.pixel, float)[None]
                    for d in points]
-            fits[radius] = _fit_glow(_glow_basis(px.astype(float), py.astype(float), fps, reach), wgt, target)
+            near = [f for r, f in sorted(fits.items(), key=lambda rf: abs(rf[0] - radius)) if f is not None]
+            fits[radius] = _fit_glow(_glow_basis(px.astype(float), py.astype(float), fps, reach), wgt, target,
+                                     near[0][0] if near else None)  # from the nearest radius's amplitudes
         return fits[radius]
 
-    radii = SOURCE_RADII_DEG if lens is not None else (0.0,)
-    for radius in radii:
-        fit(radius)
-    done = {r: f for r, f in fits.items() if f is not None}
-    if not done:
-        return None
-    best = min(done, key=lambda r: done[r][1])
-    if lens is not None:
-        for radius in (best - SOURCE_RADIUS_STEP, best + SOURCE_RADIUS_STEP):
-            if radius > 0:
-                fit(radius)
-        done = {r: f for r, f in fits.items() if f is not None}
-        best = min(done, key=lambda r: done[r][1])
-    return done[best][0]
+    def residual(radius):
+        f = fit(radius)
+        return np.inf if f is None else f[1]
+
+    best = SOURCE_RADIUS_START if lens is not None else 0.0
+    residual(best)
+    if lens is not None:  # descend from a lamp's usual size, by half a degree, then a quarter
+        for step in SOURCE_RADIUS_STEPS:
+            moved = True
+            while moved:
+                moved = False
+                for radius in (best - step, best + step):
+                    if 0.0 <= radius <= SOURCE_RADIUS_MAX and residual(radius) < residual(best):
+                        best, moved = radius, True
+                        break
+    return None if fits.get(best) is None else fits[best][0]
 
 
 def _core_radius(clipped, det, limit=40):
