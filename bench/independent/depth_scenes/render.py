@@ -302,6 +302,192 @@ def make_stone_texture(path):
     write_exr(path, (a.reshape(Ht, Wt)[..., None] * tint[None, None, :]).clip(0.02, 0.9))
 
 
+# ----------------------------------------------------------------------------- scenes J, K helpers
+def rot_x(deg):
+    a = math.radians(deg)
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
+
+
+def revolve_profile(rho, y, nrho, ny, v, n_seg=160, u_repeat=1.0):
+    """Closed surface of revolution about the local y axis from a profile polyline (rho_j, y_j)
+    with 2-D normals (nrho_j, ny_j) and texture coordinate v_j.  A profile point with rho = 0
+    becomes a single pole vertex (triangle fan).  The ring seam is duplicated so that
+    u = u_repeat * theta / 2 pi runs continuously from 0 to u_repeat."""
+    th = np.arange(n_seg + 1) * 2 * np.pi / n_seg
+    ct, st = np.cos(th), np.sin(th)
+    V, N, UV, F = [], [], [], []
+    rings = []
+    for j in range(len(rho)):
+        if rho[j] == 0.0:
+            rings.append([len(V)])
+            V.append((0.0, y[j], 0.0)); N.append((0.0, np.sign(ny[j]) if ny[j] else 1.0, 0.0))
+            UV.append((0.5 * u_repeat, v[j]))
+        else:
+            idx = []
+            for i in range(n_seg + 1):
+                idx.append(len(V))
+                V.append((rho[j] * ct[i], y[j], rho[j] * st[i]))
+                N.append((nrho[j] * ct[i], ny[j], nrho[j] * st[i]))
+                UV.append((u_repeat * i / n_seg, v[j]))
+            rings.append(idx)
+    for a, b in zip(rings[:-1], rings[1:]):
+        if len(a) == 1 and len(b) == 1:
+            continue
+        if len(a) == 1:
+            F += [(a[0], b[i], b[i + 1]) for i in range(n_seg)]
+        elif len(b) == 1:
+            F += [(a[i], b[0], a[i + 1]) for i in range(n_seg)]
+        else:
+            for i in range(n_seg):
+                F += [(a[i], b[i], a[i + 1]), (a[i + 1], b[i], b[i + 1])]
+    return np.array(V), np.array(N), np.array(UV), np.array(F, dtype=np.int64)
+
+
+def bowl_midline(o, n):
+    """Mid-surface profile of the bowl shell: (a sin phi, b (1 - cos phi)), phi in [0, phi_max]."""
+    ph = np.linspace(0.0, o['phi_max'], n)
+    m = np.stack([o['a'] * np.sin(ph), o['b'] * (1 - np.cos(ph))], 1)
+    t = np.stack([o['a'] * np.cos(ph), o['b'] * np.sin(ph)], 1)
+    t /= np.linalg.norm(t, axis=1, keepdims=True)
+    n_out = np.stack([t[:, 1], -t[:, 0]], 1)        # points to the outside (down at the bottom)
+    return m, t, n_out
+
+
+def bowl_mesh(o, n_mid=160, n_rim=24, n_seg=160):
+    """Shell of constant thickness 2 hw around the revolved midline, rounded rim (a swept disc):
+    outer surface from the bottom pole to the rim, a half-circle rim, inner surface back to the
+    pole.  Local frame: axis y, lowest point of the midline at the origin."""
+    hw = o['half_thickness']
+    m, t, n_out = bowl_midline(o, n_mid)
+    P, Nn = [], []
+    for j in range(n_mid):                                 # outer
+        P.append(m[j] + hw * n_out[j]); Nn.append(n_out[j])
+    for k in range(1, n_rim):                              # rim
+        ps = math.pi * k / n_rim
+        nn = math.cos(ps) * n_out[-1] + math.sin(ps) * t[-1]
+        P.append(m[-1] + hw * nn); Nn.append(nn)
+    for j in range(n_mid - 1, -1, -1):                     # inner
+        P.append(m[j] - hw * n_out[j]); Nn.append(-n_out[j])
+    P, Nn = np.array(P), np.array(Nn)
+    P[0, 0] = 0.0; P[-1, 0] = 0.0
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(P, axis=0), axis=1))])
+    return revolve_profile(P[:, 0], P[:, 1], Nn[:, 0], Nn[:, 1], s / s[-1], n_seg=n_seg, u_repeat=2.0)
+
+
+_BOWL_TREES = {}
+
+
+def _bowl_mid_dist(o, P):
+    from scipy.spatial import cKDTree
+    key = (o['a'], o['b'], o['phi_max'])
+    if key not in _BOWL_TREES:
+        m, _, _ = bowl_midline(o, 20000)
+        _BOWL_TREES[key] = cKDTree(m)
+    q = (np.atleast_2d(P) - np.array(o['origin'])) @ np.array(o['R'])
+    d, _ = _BOWL_TREES[key].query(np.stack([np.hypot(q[:, 0], q[:, 2]), q[:, 1]], 1))
+    return d
+
+
+def roundbox_mesh(size, r, n_flat=24, n_band=10):
+    """Box of the given size with all edges and corners rounded to radius r (exact surface:
+    points at distance r from the inner box of half-size size/2 - r), smooth vertex normals.
+    Built from a subdivided cube: p -> c + r (p - c) / |p - c|, c = p clamped to the inner box."""
+    h = np.asarray(size, float) / 2
+    inner = h - r
+    band = inner[None, :] + r * np.tan(np.linspace(0, math.pi / 4, n_band + 1)[1:])[:, None]   # (n_band, 3)
+    coords = [np.concatenate([-band[::-1, a], np.linspace(-inner[a], inner[a], n_flat), band[:, a]]) for a in range(3)]
+    V, N, F = [], [], []
+    for k in range(3):
+        a1, a2 = [a for a in range(3) if a != k]
+        for s in (-1.0, 1.0):
+            g1, g2 = np.meshgrid(coords[a1], coords[a2], indexing='ij')
+            p = np.zeros(g1.shape + (3,))
+            p[..., k] = s * h[k]; p[..., a1] = g1; p[..., a2] = g2
+            c = np.clip(p, -inner, inner)
+            d = p - c
+            nrm = d / np.linalg.norm(d, axis=-1, keepdims=True)
+            q = c + r * nrm
+            n1, n2 = g1.shape
+            base = len(V)
+            V += list(q.reshape(-1, 3)); N += list(nrm.reshape(-1, 3))
+            for i in range(n1 - 1):
+                for j in range(n2 - 1):
+                    A = base + i * n2 + j
+                    F += [(A, A + n2, A + 1), (A + 1, A + n2, A + n2 + 1)]
+    return np.array(V), np.array(N), np.array(F, dtype=np.int64)
+
+
+def _prim_sdf(p, Q):
+    if p['type'] == 'ellipsoid':
+        q = Q - np.array(p['c']); r = np.array(p['r'])
+        k0 = np.linalg.norm(q / r, axis=1)
+        k1 = np.maximum(np.linalg.norm(q / (r * r), axis=1), 1e-12)
+        return k0 * (k0 - 1) / k1
+    if p['type'] == 'capsule':
+        a, b = np.array(p['a']), np.array(p['b'])
+        pa, ba = Q - a, b - a
+        hh = np.clip(pa @ ba / (ba @ ba), 0, 1)
+        return np.linalg.norm(pa - hh[:, None] * ba, axis=1) - p['r']
+    if p['type'] == 'rcyl':                      # vertical cylinder, radius ra, half-height hh, edge radius rb
+        q = Q - np.array(p['c'])
+        dx = np.hypot(q[:, 0], q[:, 2]) - p['ra'] + p['rb']
+        dy = np.abs(q[:, 1]) - p['hh'] + p['rb']
+        return (np.minimum(np.maximum(dx, dy), 0) + np.hypot(np.maximum(dx, 0), np.maximum(dy, 0)) - p['rb'])
+    raise ValueError(p['type'])
+
+
+def implicit_field(prims, Q):
+    """Smooth union (polynomial smooth minimum, blend width k of each primitive) of primitive
+    distance functions, in the object's local frame.  Negative inside."""
+    d = None
+    for p in prims:
+        di = _prim_sdf(p, Q)
+        if d is None:
+            d = di
+            continue
+        k = p['k']
+        hm = np.clip(0.5 + 0.5 * (d - di) / k, 0, 1)
+        d = d * (1 - hm) + di * hm - k * hm * (1 - hm)
+    return d
+
+
+def implicit_mesh(prims, lo, hi, step):
+    from skimage.measure import marching_cubes
+    xs = [np.arange(lo[a], hi[a] + step / 2, step) for a in range(3)]
+    G = np.stack(np.meshgrid(*xs, indexing='ij'), -1)
+    vol = implicit_field(prims, G.reshape(-1, 3)).reshape(G.shape[:3])
+    assert vol[0].min() > 0 and vol[-1].min() > 0 and vol[:, 0].min() > 0 and vol[:, -1].min() > 0 \
+        and vol[:, :, 0].min() > 0 and vol[:, :, -1].min() > 0, 'implicit surface touches the grid boundary'
+    V, F, _, _ = marching_cubes(vol, level=0.0, spacing=(step, step, step))
+    V = V + np.array([xs[0][0], xs[1][0], xs[2][0]])
+    e = 1e-5
+    gr = np.stack([(implicit_field(prims, V + e * np.eye(3)[a]) - implicit_field(prims, V - e * np.eye(3)[a])) / (2 * e)
+                   for a in range(3)], 1)
+    N = gr / np.linalg.norm(gr, axis=1, keepdims=True)
+    return V, N, F.astype(np.int64)
+
+
+def make_pale_wood_texture(path):
+    """Pale (maple/birch-like) wood albedo for the turned bowl: growth stripes along v (the profile),
+    wavy, with fine grain streaks along u (around the bowl).  Periodic in u (wrap-mode noise), so
+    the seam of the revolved mesh does not show.  Linear albedo about 0.15-0.60."""
+    if os.path.exists(path):
+        return
+    from scipy.ndimage import gaussian_filter1d
+    Ht, Wt = 512, 1024
+    v, u = np.mgrid[0:Ht, 0:Wt] / np.array([Ht, Wt])[:, None, None]
+    warp = smooth_noise((Ht, Wt), [(40.0, 1.0), (12.0, 0.3)], 41) * 0.05
+    grain = gaussian_filter1d(smooth_noise((Ht, Wt), [(1.0, 1.0)], 42), 14, axis=1, mode='wrap')
+    grain /= grain.std()
+    rings = (0.5 + 0.5 * np.sin(2 * np.pi * (v * 16.0 + warp))) ** 3
+    t = np.clip(0.15 + 0.55 * rings + 0.10 * grain, 0, 1)
+    light = np.array([0.60, 0.46, 0.30])
+    dark = np.array([0.40, 0.27, 0.15])
+    img = light[None, None] + (dark - light)[None, None] * t[..., None]
+    write_exr(path, img.clip(0.1, 0.7))
+
+
 # ----------------------------------------------------------------------------- scenes
 def build_scene_geometry(name):
     """Returns (objects, C). Each object: dict with mitsuba shape dict + analytic description
@@ -452,6 +638,126 @@ def build_scene_geometry(name):
                                       'bsdf': {'type': 'roughconductor', 'distribution': 'ggx', 'alpha': 0.32,
                                                'eta': {'type': 'rgb', 'value': [0.444, 0.527, 1.094]},
                                                'k': {'type': 'rgb', 'value': [3.695, 2.765, 1.829]}}}))
+    elif name == 'J':
+        # (a) terracotta flowerpot, 0.118 m tall, 0.13 m across the rim band: closed lathe,
+        #     orange-brown diffuse under a rough plastic coat (GGX alpha 0.5)
+        ys = [0.0, 0.004, 0.090, 0.094, 0.100, 0.112, 0.118]
+        rs = [0.040, 0.042, 0.057, 0.063, 0.065, 0.065, 0.062]
+        V, N, F, _ = lathe_mesh(ys, rs)
+        ppos = np.array([0.070, LIFT, -0.055])
+        V, N = place(V, N, np.eye(3), ppos)
+        f = os.path.join(ASSETS, 'J_pot.obj')
+        write_obj(f, V, N, F)
+        objs.append(dict(name='pot_terracotta', kind='lathe', base=ppos.tolist(), ys=ys, rs=rs,
+                         verts=V, mi={'type': 'obj', 'filename': f, 'face_normals': False,
+                                      'bsdf': {'type': 'roughplastic', 'distribution': 'ggx',
+                                               'alpha': 0.5, 'int_ior': 1.5,
+                                               'diffuse_reflectance': {'type': 'rgb', 'value': [0.42, 0.16, 0.075]}}}))
+        # (b) black lacquered box (tea caddy) 0.068 x 0.170 x 0.068 standing upright, turned 28 deg:
+        #     near-black base under a polished coat (GGX alpha 0.05).  Its height lifts the object
+        #     centre to y ~ 0.085 m, which keeps truth/near_2 above the 5 cm light floor.
+        size = [0.068, 0.170, 0.068]
+        Rb = rot_y(28.0)
+        bpos = np.array([-0.090, 0.085 + LIFT, -0.050])
+        V, N, UV, F = box_mesh(size)
+        V, N = place(V, N, Rb, bpos)
+        f = os.path.join(ASSETS, 'J_box.obj')
+        write_obj(f, V, N, F, UV)
+        objs.append(dict(name='box_lacquer', kind='box', center=bpos.tolist(), size=size, R=Rb.tolist(),
+                         verts=V, mi={'type': 'obj', 'filename': f, 'face_normals': True,
+                                      'bsdf': {'type': 'roughplastic', 'distribution': 'ggx',
+                                               'alpha': 0.05, 'int_ior': 1.5,
+                                               'diffuse_reflectance': {'type': 'rgb', 'value': [0.012, 0.011, 0.010]}}}))
+        # (c) pale wooden bowl, 0.134 m across, 6 mm wall, rounded rim, tipped 32 deg towards the
+        #     camera (opening up and forward, so its inside shows), diffuse with a pale-wood
+        #     texture; in front of the box and the pot (hides the foot of the box)
+        wtex = os.path.join(ASSETS, 'J_palewood_albedo.exr')
+        make_pale_wood_texture(wtex)
+        bowl = dict(a=0.064, b=0.050, phi_max=math.radians(78.0), half_thickness=0.003)
+        V, N, UV, F = bowl_mesh(bowl)
+        Rw = rot_y(15.0) @ rot_x(32.0)
+        V, N = place(V, N, Rw, np.zeros(3))
+        worg = np.array([-0.035, LIFT - V[:, 1].min(), 0.060])
+        V = V + worg
+        f = os.path.join(ASSETS, 'J_bowl.obj')
+        write_obj(f, V, N, F, UV)
+        bowl.update(name='bowl_wood', kind='bowl', origin=worg.tolist(), R=Rw.tolist(), verts=V,
+                    mi={'type': 'obj', 'filename': f, 'face_normals': False,
+                        'bsdf': {'type': 'diffuse', 'reflectance': {
+                            'type': 'bitmap', 'filename': wtex, 'filter_type': 'bilinear', 'wrap_mode': 'repeat'}}})
+        objs.append(bowl)
+        # (d) satin silver sphere, 0.044 m diameter (GGX alpha 0.25), front right, hides part of
+        #     the foot of the pot
+        c = [0.095, 0.022 + LIFT, 0.075]
+        objs.append(dict(name='sphere_Ag', kind='sphere', center=c, radius=0.022,
+                         mi={'type': 'sphere', 'center': c, 'radius': 0.022,
+                             'bsdf': {'type': 'roughconductor', 'material': 'Ag',
+                                      'distribution': 'ggx', 'alpha': 0.25}}))
+    elif name == 'K':
+        # (a) tall green glass-glazed bottle, 0.205 m (lathe), GGX alpha 0.08 coat over green, with
+        #     (a') a round glass stopper (analytic sphere, r 0.012 m, 4 mm sunk into the neck),
+        #     the same glaze.  The height lifts the object centre to y ~ 0.113 m.
+        glaze = {'type': 'roughplastic', 'distribution': 'ggx', 'alpha': 0.08, 'int_ior': 1.5,
+                 'diffuse_reflectance': {'type': 'rgb', 'value': [0.025, 0.17, 0.055]}}
+        ys = [0.0, 0.003, 0.020, 0.100, 0.125, 0.145, 0.160, 0.195, 0.200, 0.205]
+        rs = [0.030, 0.033, 0.034, 0.034, 0.030, 0.018, 0.011, 0.010, 0.012, 0.0115]
+        V, N, F, _ = lathe_mesh(ys, rs, n_prof=300)
+        tpos = np.array([0.040, LIFT, -0.060])
+        V, N = place(V, N, np.eye(3), tpos)
+        f = os.path.join(ASSETS, 'K_bottle.obj')
+        write_obj(f, V, N, F)
+        objs.append(dict(name='bottle_glass', kind='lathe', base=tpos.tolist(), ys=ys, rs=rs,
+                         verts=V, mi={'type': 'obj', 'filename': f, 'face_normals': False, 'bsdf': dict(glaze)}))
+        c = [0.040, 0.205 + 0.008 + LIFT, -0.060]
+        objs.append(dict(name='stopper_glass', kind='sphere', center=c, radius=0.012,
+                         mi={'type': 'sphere', 'center': c, 'radius': 0.012, 'bsdf': dict(glaze)}))
+        # (b) matte white plaster bust, 0.135 m tall: smooth union of a rounded pedestal, shoulders,
+        #     neck, head, nose and a bun (implicit surface, marching cubes), turned 20 deg
+        prims = [
+            dict(type='rcyl', c=[0.0, 0.011, 0.0], ra=0.030, hh=0.011, rb=0.004, k=0.0),
+            dict(type='ellipsoid', c=[0.0, 0.046, 0.0], r=[0.046, 0.024, 0.024], k=0.008),
+            dict(type='capsule', a=[0.0, 0.060, 0.0], b=[0.0, 0.090, 0.002], r=0.012, k=0.010),
+            dict(type='ellipsoid', c=[0.0, 0.107, 0.004], r=[0.021, 0.027, 0.024], k=0.008),
+            dict(type='ellipsoid', c=[0.0, 0.105, 0.027], r=[0.004, 0.008, 0.006], k=0.003),
+            dict(type='ellipsoid', c=[0.0, 0.117, -0.017], r=[0.014, 0.013, 0.012], k=0.005),
+        ]
+        V, N, F = implicit_mesh(prims, [-0.052, -0.003, -0.036], [0.052, 0.140, 0.040], 0.0007)
+        Rq = rot_y(20.0)
+        qorg = np.array([-0.070, LIFT - V[:, 1].min(), -0.035])
+        V, N = place(V, N, Rq, qorg)
+        f = os.path.join(ASSETS, 'K_bust.obj')
+        write_obj(f, V, N, F)
+        objs.append(dict(name='bust_plaster', kind='implicit', prims=prims, origin=qorg.tolist(), R=Rq.tolist(),
+                         verts=V, mi={'type': 'obj', 'filename': f, 'face_normals': False,
+                                      'bsdf': {'type': 'diffuse', 'reflectance': {'type': 'rgb', 'value': [0.78, 0.77, 0.74]}}}))
+        # (c) red plastic cube, 0.055 m, edges rounded to 8 mm, GGX alpha 0.2, turned -30 deg,
+        #     front right: hides the foot of the bottle
+        size, rr = [0.055, 0.055, 0.055], 0.008
+        Rc = rot_y(-30.0)
+        cpos = np.array([0.075, 0.0275 + LIFT, 0.035])
+        V, N, F = roundbox_mesh(size, rr)
+        V, N = place(V, N, Rc, cpos)
+        f = os.path.join(ASSETS, 'K_cube.obj')
+        write_obj(f, V, N, F)
+        objs.append(dict(name='cube_red', kind='roundbox', center=cpos.tolist(), size=size, radius=rr, R=Rc.tolist(),
+                         verts=V, mi={'type': 'obj', 'filename': f, 'face_normals': False,
+                                      'bsdf': {'type': 'roughplastic', 'distribution': 'ggx',
+                                               'alpha': 0.2, 'int_ior': 1.5,
+                                               'diffuse_reflectance': {'type': 'rgb', 'value': [0.45, 0.025, 0.02]}}}))
+        # (d) copper ring standing upright on its rim (torus R 0.036, r 0.010, 0.092 m across),
+        #     its axis turned 50 deg from the camera direction; front left, hides the bust's base
+        Rt_, rt_ = 0.036, 0.010
+        Rr = rot_y(50.0) @ rot_x(90.0)
+        rpos = np.array([-0.040, Rt_ + rt_ + LIFT, 0.060])
+        V, N, F = torus_mesh(Rt_, rt_)
+        V, N = place(V, N, Rr, rpos)
+        f = os.path.join(ASSETS, 'K_ring.obj')
+        write_obj(f, V, N, F)
+        objs.append(dict(name='ring_Cu', kind='torus_axis', center=rpos.tolist(), axis=(Rr @ [0.0, 1.0, 0.0]).tolist(),
+                         R_major=Rt_, r_minor=rt_,
+                         verts=V, mi={'type': 'obj', 'filename': f, 'face_normals': False,
+                                      'bsdf': {'type': 'roughconductor', 'material': 'Cu',
+                                               'distribution': 'ggx', 'alpha': 0.15}}))
     else:
         raise SystemExit('unknown scene ' + name)
     # object centre: centre of the axis-aligned bounding box of all objects, rounded to 1 mm
@@ -502,6 +808,19 @@ def sdf_object(o, P):
         return np.abs(_torus_seg_axis_dist(o, P) - o['r_minor'])
     if o['kind'] == 'compound':
         return np.min([sdf_object(q, P) for q in o['parts']], axis=0)
+    if o['kind'] == 'bowl':
+        return np.abs(_bowl_mid_dist(o, P) - o['half_thickness'])
+    if o['kind'] == 'roundbox':
+        q = (P - np.array(o['center'])) @ np.array(o['R'])
+        d = np.abs(q) - (np.array(o['size']) / 2 - o['radius'])
+        return np.abs(np.linalg.norm(np.maximum(d, 0), axis=1) + np.minimum(d.max(1), 0) - o['radius'])
+    if o['kind'] == 'torus_axis':
+        q = P - np.array(o['center'])
+        h = q @ np.array(o['axis'])
+        rho = np.linalg.norm(q - h[:, None] * np.array(o['axis'])[None], axis=1)
+        return np.abs(np.hypot(rho - o['R_major'], h) - o['r_minor'])
+    if o['kind'] == 'implicit':
+        return np.abs(implicit_field(o['prims'], (P - np.array(o['origin'])) @ np.array(o['R'])))
     raise ValueError(o['kind'])
 
 
@@ -538,6 +857,19 @@ def inside_object(o, P):
         return _torus_seg_axis_dist(o, P) < o['r_minor']
     if o['kind'] == 'compound':
         return np.any([inside_object(q, P) for q in o['parts']], axis=0)
+    if o['kind'] == 'bowl':
+        return _bowl_mid_dist(o, P) < o['half_thickness']
+    if o['kind'] == 'roundbox':
+        q = (P - np.array(o['center'])) @ np.array(o['R'])
+        d = np.abs(q) - (np.array(o['size']) / 2 - o['radius'])
+        return np.linalg.norm(np.maximum(d, 0), axis=1) + np.minimum(d.max(1), 0) < o['radius']
+    if o['kind'] == 'torus_axis':
+        q = P - np.array(o['center'])
+        h = q @ np.array(o['axis'])
+        rho = np.linalg.norm(q - h[:, None] * np.array(o['axis'])[None], axis=1)
+        return np.hypot(rho - o['R_major'], h) < o['r_minor']
+    if o['kind'] == 'implicit':
+        return implicit_field(o['prims'], (P - np.array(o['origin'])) @ np.array(o['R'])) < 0
     raise ValueError(o['kind'])
 
 
@@ -628,7 +960,7 @@ def world_from_cam(Pc, O, R_cw):
 # ----------------------------------------------------------------------------- main
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument('--scene', required=True, choices=['H', 'G', 'I'])
+    ap.add_argument('--scene', required=True, choices=['H', 'G', 'I', 'J', 'K'])
     ap.add_argument('--out', required=True)
     ap.add_argument('--spp', type=int, default=64)
     ap.add_argument('--variant', default='auto')
@@ -647,7 +979,7 @@ def main():
     mi.set_log_level(mi.LogLevel.Warn)
 
     # default dataset-light intensity per scene (chosen with --calibrate, see report)
-    I_DS = {'H': 0.3, 'G': 1.0, 'I': 1.5}[args.scene] if args.intensity is None else args.intensity
+    I_DS = {'H': 0.3, 'G': 1.0, 'I': 1.5, 'J': 2.4, 'K': 1.0}[args.scene] if args.intensity is None else args.intensity
 
     objs, C = build_scene_geometry(args.scene)
     O, R_cw = camera_pose(C)
