@@ -53,7 +53,7 @@ def test_analytic_sphere_before_a_wall(brdf):
     assert np.percentile(err[on & found], 95) <= DEPTH_ANALYTIC_P95_MM
     # the wall: where its point is inside the searched range it is found as well as the sphere; where it
     # is not, a pixel is left empty, but for a few just past the range's end, found short and unsure
-    # (measured: 8 of 19,200 pixels, confidence 0.49 at most)
+    # (measured: 9 of 19,200 pixels, confidence 0.49 at most)
     wall = ~on & found & _in_range(scene, truth)
     assert wall.any() and np.percentile(err[wall], 95) <= DEPTH_ANALYTIC_P95_MM
     guessed = found & ~_in_range(scene, truth)
@@ -205,11 +205,12 @@ def test_a_highlight_does_not_make_the_diffuse_samples_dark():
     """A glossy pixel: a diffuse falloff under 20 lights and one highlight 50 times brighter.  Its reference
     level is its 4th-brightest sample, so the diffuse samples are compared (a level set by the highlight
     would leave only the highlight) and the highlight weighs less than the light around it."""
-    from vidcomp.shape import DARK_FRACTION, _observations
+    from vidcomp.shape import DARK_FRACTION, _observations, _weight_of
     diffuse = np.linspace(1.0, 0.3, 20)
     lum = np.append(diffuse, 50.0).astype(np.float32)[:, None, None]
-    _, weight, logfloor = _observations(lum)
-    w = weight[:, 0, 0]
-    assert np.all(w[:20] > 0)
+    _, share, logfloor = _observations(lum)
+    assert np.all(share[:20, 0, 0] > 0)
     assert np.isclose(np.exp(logfloor[0, 0]), DARK_FRACTION * diffuse[2], rtol=1e-5)
-    assert 0 < w[20] < w[:20].min()
+    assert np.isclose(share[20, 0, 0], 50.0 / diffuse[2], rtol=1e-5)  # the fit's regressors take the share
+    w = np.array([_weight_of(float(q)) for q in share[:, 0, 0]])
+    assert 0 < w[20] < w[:20].min()  # ... its weight is the inverse

@@ -292,22 +292,23 @@ PROBE_INDEPENDENT_MAX_DEG = 0.1
 # target of the glow fit on independent PSFs.
 PROBE_INDEPENDENT_RATIO = 0.05
 # Round sources 1.5 degrees in radius at 10, 45 and 80 degrees from a fisheye's axis (test_detect.py):
-# ratio errors measured 0.005 and 0.034 with the footprints fitted, 0.036 and 0.091 with each glow a point's.
-PROBE_ROUND_SOURCES = 0.05
+# the clipped light at 80 degrees against the one at 10 measured 0.005 off with the footprints fitted,
+# 0.036 with each glow a point's (bound 0.02); the dim unclipped one 0.027 and 0.036 (bound 0.05).
+PROBE_ROUND_SOURCES = {"edge": 0.02, "dim": 0.05}
 
 # Depth from two light surfaces (vidcomp depth), analytic sphere before a wall: outer lights every
 # 9 degrees at 0.6 m, inner every 15 degrees at 0.35 m, exact images.  The depth signal is weak
 # (the log ratio of prediction to image moves ~1 % per centimetre), so the barycentric
 # interpolation of the outer images over 9-degree facets (biased by ~0.1 % inside a facet) and
 # the 5x5 window over the sphere's curvature leave millimetres.  Measured, Lambert / Phong:
-# coverage 0.891 / 0.891, median 2.09 / 2.08 mm, 95th percentile 10.1 / 10.5 mm, in-range wall
-# pixels 95th percentile 6.5 mm; 8 pixels found outside the searched range.  Bounds ~40 % above.
+# coverage 0.891 / 0.891, median 2.10 / 2.08 mm, 95th percentile 10.1 / 10.5 mm, in-range wall
+# pixels 95th percentile 6.7 mm; 9 pixels found outside the searched range.  Bounds ~40 % above.
 DEPTH_ANALYTIC_COVERAGE = 0.8
 DEPTH_ANALYTIC_MEDIAN_MM = 3.5
 DEPTH_ANALYTIC_P95_MM = 15.0
 # The rendered sample (12-degree outer and 15-degree inner sampling, 48 spp, a gold anisotropic
 # sphere whose highlights the outer facets do not resolve, interreflections): measured coverage
-# 0.558 at the default confidence, median 4.50 mm, 95th percentile 15.6 mm.  Its near-light
+# 0.557 at the default confidence, median 4.36 mm, 95th percentile 15.7 mm.  Its near-light
 # truths relit with the recovered depth (filled) against the renderer's depth: see
 # DEPTH_SAMPLE_RELIT_RATIO.  Bounds with margin for a regenerated sample's noise; the coverage bound
 # fails without the corroborated pixels (0.317 without them).
@@ -315,7 +316,7 @@ DEPTH_SAMPLE_COVERAGE = 0.40
 DEPTH_SAMPLE_MEDIAN_MM = 6.5
 DEPTH_SAMPLE_P95_MM = 18.0
 # ... relit: near lights (R/3) by the depth method with the recovered depth, filled for relighting
-# (vidcomp.shape.relighting_depth), against the renderer's depth: measured 0.950, 1.015, 1.027 times
+# (vidcomp.shape.relighting_depth), against the renderer's depth: measured 0.951, 1.009, 1.028 times
 # the error (19.3-27.0 levels).  Bound 1.2.
 DEPTH_SAMPLE_RELIT_RATIO = 1.2
 

@@ -32,7 +32,7 @@ The gain and the light from other surfaces
     prediction comes out too bright, and by more where a sample's own
     direct light is dim.  Each pixel's log mismatches are therefore fitted
     by ``theta0 + theta1 (1 / w_k - 1) + theta2 s_k / (s0 w_k)`` (w_k the
-    sample's weight, its share of the pixel's reference level, s_k its inverse-square
+    sample's share of the pixel's reference level, s_k its inverse-square
     factor, s0 that factor at the centre: an amount of such light in the
     outer images scaled by s_k, less what the inner light gives, relative
     to the sample), each theta shrunk towards 0 by a prior that is also
@@ -220,7 +220,7 @@ def recover_depth(outer: Dataset, inner: Dataset, *, z_range=None, min_confidenc
     _support(known, labels, DENOISE_RADIUS, SUPPORT_TAU, near)
     del known
     _denoised(lum, near, DENOISE_RADIUS)
-    logobs, weight, logfloor = _observations(lum)
+    logobs, share, logfloor = _observations(lum)
     del lum
     stack = _outer_stack(outer, region, near, DENOISE_RADIUS)
 
@@ -228,7 +228,7 @@ def recover_depth(outer: Dataset, inner: Dataset, *, z_range=None, min_confidenc
     outer_c = np.ascontiguousarray(outer.center, np.float64)
     s0 = (outer.radius / inner.radius) ** 2  # the inverse-square factor at the centre
     priors = np.array([GAIN_PRIOR, INDIRECT_PRIOR, INDIRECT_PRIOR, SURROUNDINGS_PRIOR])
-    res_r = np.empty((len(lights), h, w), np.float32)  # per inner light: log mismatch, its weight, and its
+    res_r = np.empty((len(lights), h, w), np.float32)  # per inner light: log mismatch, its share, and its
     res_w = np.empty((len(lights), h, w), np.float32)  # surroundings term (_indirect_cost)
     res_b = np.empty((len(lights), h, w), np.float32)
 
@@ -241,7 +241,7 @@ def recover_depth(outer: Dataset, inner: Dataset, *, z_range=None, min_confidenc
         cnt = np.zeros((h, w), np.int16)
         for k, ls in enumerate(lights):
             pred, flags = depth_relight(stack, pts, geo, ls, planar=planar)
-            _residuals(pred, logobs[k], weight[k], logfloor, flags, around[k], inside, res_r[k], res_w[k], res_b[k],
+            _residuals(pred, logobs[k], share[k], logfloor, flags, around[k], inside, res_r[k], res_w[k], res_b[k],
                        wsum, cnt)
         # the light from other surfaces, fitted per pixel (_indirect_cost); then each sample's truncated
         # squared mismatch after it
@@ -256,7 +256,7 @@ def recover_depth(outer: Dataset, inner: Dataset, *, z_range=None, min_confidenc
 
     # coarse: evenly over each ray's range; a depth is judged only where at least MIN_SHARE of the
     # pixel's comparable samples reach the outer surface's sampled region
-    need = np.maximum(MIN_SAMPLES, np.ceil(MIN_SHARE * (weight > 0).sum(axis=0))).astype(np.int16)
+    need = np.maximum(MIN_SAMPLES, np.ceil(MIN_SHARE * (share > 0).sum(axis=0))).astype(np.int16)
     coarse_mean = np.empty((coarse, h, w), np.float32)
     coarse_cnt = np.empty((coarse, h, w), np.int16)
     frac = (np.arange(coarse) + 0.5) / coarse
@@ -350,23 +350,23 @@ def _observations(lum):
     """Per inner light, what its images are compared by, from their luminances (N, H, W), NaN: never compared.
 
     Returns the log of each sample's luminance floored at the pixel's dark level (N, H, W) float32; each
-    sample's weight (N, H, W) float32: its share of the pixel's reference level (its PEAK_RANK-th
-    brightest sample), or the inverse of that share above it, 0 for a dark or clipped sample (never
-    compared); and the log of the dark level (H, W) float32.  Bright samples weigh more: their light is
-    mostly direct, which the inverse-square model holds for, where light from other surfaces
-    (interreflections) does not scale with P's distance.  A highlight above the level (a glossy lobe
-    lights a pixel under a few lights only) weighs less: the outer triangles interpolate it worst.
+    sample's share of the pixel's reference level (its PEAK_RANK-th brightest sample) (N, H, W) float32,
+    0 for a dark or clipped sample (never compared); and the log of the dark level (H, W) float32.  A
+    sample's weight is its share, or the inverse of its share above the level (:func:`_weight_of`).
+    Bright samples weigh more: their light is mostly direct, which the inverse-square model holds for,
+    where light from other surfaces (interreflections) does not scale with P's distance.  A highlight
+    above the level (a glossy lobe lights a pixel under a few lights only) weighs less: the outer
+    triangles interpolate it worst.
     """
     lum = np.nan_to_num(lum, nan=0.0)
     rank = min(PEAK_RANK, len(lum))
     peak = np.partition(lum, len(lum) - rank, axis=0)[len(lum) - rank]
     level = float(np.percentile(lum, 99.5))
     floor = np.maximum(DARK_FRACTION * peak, DARK_FLOOR * max(level, 1e-30)).astype(np.float32)
-    share = lum / np.maximum(peak, 1e-30)
-    weight = np.where(lum > floor, np.minimum(share, 1.0 / np.maximum(share, 1e-30)), 0.0).astype(np.float32)
+    share = np.where((lum > floor) & (peak > 0), lum / np.where(peak > 0, peak, 1.0), 0.0).astype(np.float32)
     logfloor = np.log(floor).astype(np.float32)
     logobs = np.log(np.maximum(lum, floor)).astype(np.float32)
-    return logobs, weight, logfloor
+    return logobs, share, logfloor
 
 
 def _outer_stack(outer: Dataset, region, support, radius):
@@ -567,12 +567,13 @@ def _aggregate(acc, cnt, z, support, radius, gap):
 
 
 @jit
-def _residuals(pred, logobs, weight, logfloor, flags, around, inside, r, wt, rb, wsum, cnt):
-    """One inner light's log mismatch ``r``, weight ``wt`` (0: not compared) and surroundings term ``rb`` per
-    pixel; adds the weight to ``wsum`` and counts the sample.
+def _residuals(pred, logobs, share, logfloor, flags, around, inside, r, wt, rb, wsum, cnt):
+    """One inner light's log mismatch ``r``, share ``wt`` (0: not compared; :func:`_observations`) and
+    surroundings term ``rb`` per pixel; adds the sample's weight (:func:`_weight_of`) to ``wsum`` and counts
+    the sample.
 
     pred (H, W, 2) float32 the outer dataset's prediction (luminance, NaN from a clipped
-    sample; the surroundings' luminance: :func:`_outer_stack`); logobs (H, W) float32; weight (H, W) float32 (0: not compared);
+    sample; the surroundings' luminance: :func:`_outer_stack`); logobs (H, W) float32; share (H, W) float32 (0: not compared);
     logfloor (H, W) float32; flags (H, W) uint8 (nonzero: the ray left the sampled region, was clamped or had
     no depth: not compared); around: the surroundings' luminance under this inner light; inside (H, W) bool:
     OUTER's mask.  ``rb`` is the predicted excess of light from the surroundings, ``(pred_1 - around) /
@@ -584,7 +585,7 @@ def _residuals(pred, logobs, weight, logfloor, flags, around, inside, r, wt, rb,
             r[y, x] = 0.0
             wt[y, x] = 0.0
             rb[y, x] = 0.0
-            q = weight[y, x]
+            q = share[y, x]
             if flags[y, x] != 0 or q == 0.0:
                 continue
             s = pred[y, x, 0]
@@ -598,8 +599,14 @@ def _residuals(pred, logobs, weight, logfloor, flags, around, inside, r, wt, rb,
             wt[y, x] = q
             if inside[y, x]:
                 rb[y, x] = (pred[y, x, 1] - around) / max(s, math.exp(fl))
-            wsum[y, x] += q
+            wsum[y, x] += _weight_of(q)
             cnt[y, x] += 1
+
+
+@jit
+def _weight_of(share):
+    """A sample's weight from its share of the pixel's reference level: the share, or its inverse above 1."""
+    return share if share <= 1.0 else 1.0 / share
 
 
 @jit(parallel=True)
@@ -608,18 +615,18 @@ def _indirect_cost(r, wt, rb, pts, inner_pos, center, radius, s0, priors, min_sa
 
     The prediction scales all of the outer image's light by ``s_k = |P - L_s|^2 / |P - L_k|^2``, the light
     from other surfaces too, which under the inner light is some other amount.  Per pixel, the log mismatch
-    of a sample of weight ``w_k`` (its share of the pixel's reference level) is fitted by
+    of a sample whose share of the pixel's reference level is ``w_k`` is fitted by
         r_k ~ theta0 + theta1 (1 / w_k - 1) + theta2 s_k / (s0 w_k) + theta3 rb_k
     theta0 is the gain (a uniform excess); theta1 and theta2 an amount of such light in the outer images
     scaled by s_k less what the inner light gives, relative to the sample; rb_k (:func:`_residuals`) the
     excess the prediction makes of the light the surroundings themselves show (the outer dataset's, relit
     alike, less the inner's), relative to the sample, theta3 the share of it that reaches P.  The thetas
     come from weighted least squares on the mismatches clipped to ``clip``, each shrunk towards 0 by
-    ``priors[i]`` x the samples' weight, which is also its cost; each sample then costs
-    ``min((r_k - x_k . theta)^2, cap)`` x its weight.  Below ``min_samples`` samples, the gain alone.  s_k
+    ``priors[i]`` x the samples' weight (:func:`_weight_of` of the share), which is also its cost; each
+    sample then costs ``min((r_k - x_k . theta)^2, cap)`` x its weight.  Below ``min_samples`` samples, the gain alone.  s_k
     takes L_s on the outer light sphere (``center``, ``radius``); ``s0`` is its value at the centre.
 
-    r, wt, rb (N, H, W) float32: log mismatches, weights (0: not compared) and surroundings terms; pts (H, W, 3)
+    r, wt, rb (N, H, W) float32: log mismatches, shares (0: not compared) and surroundings terms; pts (H, W, 3)
     float32; inner_pos (N, 3) float64; priors (4,) float64; acc (H, W) float32, added to.
     """
     n, h, w = r.shape
@@ -635,11 +642,12 @@ def _indirect_cost(r, wt, rb, pts, inner_pos, center, radius, s0, priors, min_sa
             b[:] = 0.0
             ns = 0
             for k in range(n):
-                q = wt[k, y, x]
-                if q <= 0.0:
+                sh = wt[k, y, x]
+                if sh <= 0.0:
                     continue
-                fall[k, y, x] = _falloff(pts[y, x], inner_pos[k], center, radius) / (s0 * q)
-                f[0], f[1], f[2], f[3] = 1.0, 1.0 / q - 1.0, fall[k, y, x], rb[k, y, x]
+                q = _weight_of(sh)
+                fall[k, y, x] = _falloff(pts[y, x], inner_pos[k], center, radius) / (s0 * sh)
+                f[0], f[1], f[2], f[3] = 1.0, 1.0 / sh - 1.0, fall[k, y, x], rb[k, y, x]
                 v = min(max(r[k, y, x], -clip), clip)
                 ns += 1
                 for i in range(p):
@@ -664,11 +672,11 @@ def _indirect_cost(r, wt, rb, pts, inner_pos, center, radius, s0, priors, min_sa
     for y in nb.prange(h):  # each sample's truncated cost after the fit
         for k in range(n):
             for x in range(w):
-                q = wt[k, y, x]
-                if q > 0.0:
+                sh = wt[k, y, x]
+                if sh > 0.0:
                     t = theta[y, x]
-                    d = r[k, y, x] - t[0] - t[1] * (1.0 / q - 1.0) - t[2] * fall[k, y, x] - t[3] * rb[k, y, x]
-                    acc[y, x] += q * min(d * d, cap)
+                    d = r[k, y, x] - t[0] - t[1] * (1.0 / sh - 1.0) - t[2] * fall[k, y, x] - t[3] * rb[k, y, x]
+                    acc[y, x] += _weight_of(sh) * min(d * d, cap)
 
 
 @jit

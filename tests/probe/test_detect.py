@@ -253,8 +253,8 @@ def test_round_sources_near_the_image_circle_keep_their_ratios():
     assert len(dets) == 3
     ref = _match(dets, truth[0][0])[0]
     assert ref.saturated and _match(dets, truth[1][0])[0].saturated and not _match(dets, truth[2][0])[0].saturated
-    for d, inten in truth[1:]:
+    for (d, inten), bound in zip(truth[1:], (PROBE_ROUND_SOURCES["edge"], PROBE_ROUND_SOURCES["dim"])):
         det, e = _match(dets, d)
         assert e < PROBE["max_deg"]
         ratio = float(det.intensity.mean() / ref.intensity.mean()) / inten
-        assert abs(ratio - 1) < PROBE_ROUND_SOURCES, (inten, ratio)
+        assert abs(ratio - 1) < bound, (inten, ratio)

@@ -365,7 +365,7 @@ def _core_peaks(core, sm, sep_px):
 GLOW_GAP_PX = 1
 GLOW_RINGS = 8
 GLOW_REACH_PX = 48
-GLOW_ITERATIONS = 40
+GLOW_ITERATIONS = 1000
 # each light's background: the median of the ring BACKGROUND_GAP_PX to BACKGROUND_GAP_PX + BACKGROUND_RINGS
 # pixels outside its fitted rings (pixels nearer another light's left out)
 BACKGROUND_GAP_PX = 3
@@ -413,7 +413,7 @@ def _fitted_rings(cores):
 
 
 def _footprint(lens, pixel, radius_deg):
-    """(S, 2) pixels sampling, evenly over its solid angle, a disk of ``radius_deg`` about the direction seen
+    """(S, 2) pixels sampling, evenly over its tangent plane, a disk of ``radius_deg`` about the direction seen
     at ``pixel`` (u, v), shifted so that their mean is ``pixel``: the image of a round source there.  A
     fisheye draws one elongated along the image circle and, with its distortion, shortened radially; 0 is a
     point.  About two samples a square pixel, at most FOOTPRINT_SAMPLES."""
@@ -473,8 +473,10 @@ def _hat_sums(px, py, fx, fy, reach, out):
 
 
 def _fit_glow(basis, wgt, target, amp=None):
-    """Amplitudes (the first 1) and a shared profile for ``basis`` by alternating least squares (from equal
-    amplitudes, or from ``amp``, at most GLOW_ITERATIONS rounds): (amplitudes, weighted residual), or None.
+    """Amplitudes (the first 1) and a shared profile for ``basis`` (J, P, K) by alternating least squares:
+    ``target`` (P,) is the pixels' excess times their weights ``wgt`` (P,).  From equal amplitudes, or from
+    ``amp`` (J,), until they settle, at most GLOW_ITERATIONS rounds.  Returns (amplitudes (J,), weighted
+    residual), or None.
 
     Both steps are solved through their normal equations, assembled from the per-light Gram blocks
     ``B_j' B_l`` once: each round then costs nothing in the number of pixels."""
@@ -482,7 +484,7 @@ def _fit_glow(basis, wgt, target, amp=None):
     B = (basis * wgt[None, :, None]).transpose(0, 2, 1).reshape(n_l * n_k, -1)  # (J K, P)
     gram = (B @ B.T).reshape(n_l, n_k, n_l, n_k).transpose(0, 2, 1, 3)        # (J, J, K, K)
     proj = (B @ target).reshape(n_l, n_k)                                     # (J, K)
-    amp = np.ones(basis.shape[0]) if amp is None else np.asarray(amp, np.float64)
+    amp = np.ones(basis.shape[0]) if amp is None else np.array(amp, np.float64)  # a copy: the caller's stays
     settled = False
     for round_ in range(GLOW_ITERATIONS + 1):
         M = np.tensordot(np.outer(amp, amp), gram, 2)

@@ -61,7 +61,7 @@ class ProbeStage:
             if not told and any(d.saturated and not d.extended for d in found):
                 told = True
                 log.warning("%s: frame %d has clipped lights: their intensities are estimated from their "
-                            "glows (within a few percent for lamps of one size, off by up to 1.5x where "
+                            "glows (within a few percent for lamps of one size, off by up to 1.7x where "
                             "their sizes differ); for exact intensities shoot exposure brackets and merge "
                             "them with vidcomp hdr-merge", self.spec, i)
             if len(found) > self.detector.max_lights:
