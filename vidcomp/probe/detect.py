@@ -440,21 +440,21 @@ def _footprint(lens, pixel, radius_deg):
 
 
 def _glow_basis(px, py, footprints, reach):
-    """(J, P, K) hat functions of a radial profile (a knot every pixel, K = reach + 2) at pixels (px, py),
-    each light's averaged over its footprint's samples: a source's glow is the profile of a point spread
-    over the source."""
-    npix, k_n = len(px), reach + 2
-    basis = np.zeros((len(footprints), npix, k_n))
-    for j, fp in enumerate(footprints):
+    """Per light, the pixels of (px, py) its glow reaches (indices, (P_j,)) and there the hat functions of a
+    radial profile (a knot every pixel, K = reach + 2) averaged over its footprint's samples ((P_j, K)): a
+    source's glow is the profile of a point spread over the source."""
+    k_n = reach + 2
+    out = []
+    for fp in footprints:
         centre = fp.mean(0)
         spread = float(np.max(np.hypot(*(fp - centre).T)))
-        cols = np.flatnonzero(np.hypot(px - centre[0], py - centre[1]) < reach + spread)  # the pixels it reaches
+        cols = np.flatnonzero(np.hypot(px - centre[0], py - centre[1]) < reach + spread)
         part = np.zeros((len(cols), k_n))
         _hat_sums(np.ascontiguousarray(px[cols], np.float64), np.ascontiguousarray(py[cols], np.float64),
                   np.ascontiguousarray(fp[:, 0], np.float64), np.ascontiguousarray(fp[:, 1], np.float64),
                   float(reach), part)
-        basis[j, cols] = part
-    return basis
+        out.append((cols, part))
+    return out
 
 
 @jit
@@ -473,26 +473,42 @@ def _hat_sums(px, py, fx, fy, reach, out):
 
 
 def _fit_glow(basis, wgt, target, amp=None):
-    """Amplitudes (the first 1) and a shared profile for ``basis`` (J, P, K) by alternating least squares:
-    ``target`` (P,) is the pixels' excess times their weights ``wgt`` (P,).  From equal amplitudes, or from
-    ``amp`` (J,), until they settle, at most GLOW_ITERATIONS rounds.  Returns (amplitudes (J,), weighted
-    residual), or None.
+    """Amplitudes (the first 1) and a shared profile for ``basis`` (:func:`_glow_basis`: per light, its
+    pixels and hat functions there) by alternating least squares: ``target`` (P,) is the pixels' excess
+    times their weights ``wgt`` (P,).  From equal amplitudes, or from ``amp`` (J,), until they settle, at
+    most GLOW_ITERATIONS rounds.  Returns (amplitudes (J,), weighted residual), or None.
 
-    Both steps are solved through their normal equations, assembled from the per-light Gram blocks
-    ``B_j' B_l`` once: each round then costs nothing in the number of pixels."""
-    n_l, _, n_k = basis.shape
-    B = (basis * wgt[None, :, None]).transpose(0, 2, 1).reshape(n_l * n_k, -1)  # (J K, P)
-    gram = (B @ B.T).reshape(n_l, n_k, n_l, n_k).transpose(0, 2, 1, 3)        # (J, J, K, K)
-    proj = (B @ target).reshape(n_l, n_k)                                     # (J, K)
-    amp = np.ones(basis.shape[0]) if amp is None else np.array(amp, np.float64)  # a copy: the caller's stays
+    Both steps are solved through their normal equations, assembled once from the Gram blocks
+    ``B_j' B_l`` of the pairs of lights whose pixels meet: each round then costs nothing in the number of
+    pixels, and lights far apart cost nothing together."""
+    n_l = len(basis)
+    weighted = [(cols, part * wgt[cols, None]) for cols, part in basis]
+    pj, pl, blocks = [], [], []
+    for j in range(n_l):
+        for k in range(j, n_l):
+            _, ij, ik = np.intersect1d(weighted[j][0], weighted[k][0], assume_unique=True, return_indices=True)
+            if len(ij):
+                pj.append(j)
+                pl.append(k)
+                blocks.append(weighted[j][1][ij].T @ weighted[k][1][ik])
+    pj, pl, blocks = np.array(pj), np.array(pl), np.array(blocks)  # blocks (B, K, K)
+    off = pj != pl
+    proj = np.array([part.T @ target[cols] for cols, part in weighted])  # (J, K)
+    amp = np.ones(n_l) if amp is None else np.array(amp, np.float64)  # a copy: the caller's stays
     settled = False
     for round_ in range(GLOW_ITERATIONS + 1):
-        M = np.tensordot(np.outer(amp, amp), gram, 2)
+        c = amp[pj] * amp[pl]
+        M = np.tensordot(c, blocks, 1)
+        M += np.tensordot(c[off], blocks[off], 1).T  # the blocks below the diagonal
         rhs = amp @ proj
         g = _ridge_solve(M, rhs)
         if settled or round_ == GLOW_ITERATIONS:
             break
-        new = _ridge_solve(gram @ g @ g, proj @ g)
+        v = blocks @ g @ g
+        cc = np.zeros((n_l, n_l))
+        cc[pj, pl] = v
+        cc[pl, pj] = v
+        new = _ridge_solve(cc, proj @ g)
         if not (np.all(np.isfinite(new)) and new[0] > 0):
             return None
         new = new / new[0]
