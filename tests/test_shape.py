@@ -214,3 +214,26 @@ def test_a_highlight_does_not_make_the_diffuse_samples_dark():
     assert np.isclose(share[20, 0, 0], 50.0 / diffuse[2], rtol=1e-5)  # the fit's regressors take the share
     w = np.array([_weight_of(float(q)) for q in share[:, 0, 0]])
     assert 0 < w[20] < w[:20].min()  # ... its weight is the inverse
+
+
+def test_depth_says_why_pixels_are_empty(tmp_path, caplog):
+    """The log counts the empty pixels by reason: too few samples, a best fit at a range end, a low
+    confidence; the counts add up to the empty pixels.  A range that stops in front of the sphere
+    (0.85-0.96 m) leaves most of it at the range's end."""
+    import logging
+    import re
+
+    from vidcomp.pipeline import depth_map
+    outer, inner = _write_pair(tmp_path)
+    for z_range, expect_ends in ((None, False), ((0.75, 0.85), True)):
+        caplog.clear()
+        with caplog.at_level(logging.INFO, logger="vidcomp"):
+            res = depth_map(outer, inner, tmp_path / "d.exr", z_range=z_range)
+        said = [r.getMessage() for r in caplog.records if "no measured depth" in r.getMessage()]
+        assert len(said) == 1, said
+        n, few, ends, low = map(int, re.search(r"(\d+) pixels of the .* no measured depth: (\d+) too few .*, "
+                                               r"(\d+) a best fit .*, (\d+) a confidence", said[0]).groups())
+        mask = load_dataset(outer, images=False).mask
+        assert n == int((np.isnan(res.depth) & mask).sum()) == few + ends + low
+        if expect_ends:
+            assert n == int(mask.sum()) and ends > n / 2

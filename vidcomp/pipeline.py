@@ -61,7 +61,7 @@ from .relight.lightset import refuse_point_lights
 from .relight.rbf import rbf_model
 from .relight.validate import method_errors
 from .shadow import active_region, estimate_noise, shadow_ratio
-from .shape import MIN_CONFIDENCE, check_pair, recover_depth, relighting_depth
+from .shape import MIN_CONFIDENCE, MIN_SAMPLES, check_pair, recover_depth, relighting_depth
 
 __all__ = ["import_dataset", "PlacedLights", "calibrate_gain", "Compositor", "CompositeJob", "composite",
            "composite_video", "RunStats", "relight_image", "detect_lights", "lights_source", "calibrate_lens",
@@ -826,10 +826,18 @@ def depth_map(outer, inner, output, *, z_range=None, confidence=None, write_into
              100 * found[where].mean() if where.any() else 0.0, "object mask" if o.mask is not None else "image",
              f", {int(np.isfinite(res.depth).sum() - found.sum())} more filled" if fill else "",
              len(o.positions), len(i.positions), res.evaluations, res.seconds)
-    if not fill and (~found & where).any():
-        log.info("%s: %d pixels of the %s are empty; the depth method relights them with fixed-distance "
-                 "weights (--fill interpolates them from their neighbours)", output, int((~found & where).sum()),
-                 "object mask" if o.mask is not None else "image")
+    empty = ~found & where
+    if empty.any():
+        few = empty & (res.samples < MIN_SAMPLES)
+        at_end = empty & ~few & ~np.isfinite(res.fit)
+        log.info("%s: %d pixels of the %s have no measured depth: %d too few comparable samples (dark, clipped "
+                 "or in shadow under the inner lights, or rays leaving the outer lights' sampled region), %d a "
+                 "best fit at an end of the searched range, %d a confidence below %.2g (other depths fit as "
+                 "well: near-mirror surfaces, noise)%s", output, int(empty.sum()),
+                 "object mask" if o.mask is not None else "image", int(few.sum()), int(at_end.sum()),
+                 int((empty & ~few & ~at_end).sum()), min_confidence,
+                 "" if fill else "; the depth method relights them with fixed-distance weights (--fill "
+                                 "interpolates them from their neighbours)")
     if target is not None:
         store_depth(target.root, res.depth)
     return res
