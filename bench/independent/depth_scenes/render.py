@@ -19,7 +19,6 @@ import glob
 import json
 import math
 import os
-import sys
 import time
 
 import numpy as np
@@ -145,7 +144,6 @@ def box_mesh(size, uv_scale=1.0):
     half = np.array([sx, sy, sz])
     for n, (au, av) in faces:
         n = np.array(n, float)
-        k = int(np.argmax(np.abs(n)))
         base = len(V)
         for su, sv in ((-1, -1), (1, -1), (1, 1), (-1, 1)):
             p = n * half
@@ -489,6 +487,35 @@ def make_pale_wood_texture(path):
 
 
 # ----------------------------------------------------------------------------- scenes
+def lathe_object(name, asset, ys, rs, base, bsdf, **lathe_kw):
+    """A solid of revolution standing at ``base`` (world): its OBJ in ASSETS and its object dict."""
+    V, N, F, _ = lathe_mesh(ys, rs, **lathe_kw)
+    base = np.asarray(base, float)
+    V, N = place(V, N, np.eye(3), base)
+    f = os.path.join(ASSETS, asset)
+    write_obj(f, V, N, F)
+    return dict(name=name, kind='lathe', base=base.tolist(), ys=ys, rs=rs,
+                verts=V, mi={'type': 'obj', 'filename': f, 'face_normals': False, 'bsdf': bsdf})
+
+
+def box_object(name, asset, size, turn_deg, center, bsdf, uv_scale=1.0):
+    """A box of ``size`` turned ``turn_deg`` about the vertical, centred at ``center`` (world)."""
+    Rb = rot_y(turn_deg)
+    center = np.asarray(center, float)
+    V, N, UV, F = box_mesh(size, uv_scale=uv_scale)
+    V, N = place(V, N, Rb, center)
+    f = os.path.join(ASSETS, asset)
+    write_obj(f, V, N, F, UV)
+    return dict(name=name, kind='box', center=center.tolist(), size=size, R=Rb.tolist(),
+                verts=V, mi={'type': 'obj', 'filename': f, 'face_normals': True, 'bsdf': bsdf})
+
+
+def sphere_object(name, center, radius, bsdf):
+    """An analytic sphere."""
+    return dict(name=name, kind='sphere', center=center, radius=radius,
+                mi={'type': 'sphere', 'center': center, 'radius': radius, 'bsdf': bsdf})
+
+
 def build_scene_geometry(name):
     """Returns (objects, C). Each object: dict with mitsuba shape dict + analytic description
     (world coordinates, metres)."""
@@ -499,66 +526,29 @@ def build_scene_geometry(name):
         # aluminium vase, 0.25 m tall
         ys = [0.0, 0.02, 0.07, 0.11, 0.16, 0.20, 0.23, 0.25]
         rs = [0.040, 0.050, 0.064, 0.060, 0.038, 0.024, 0.026, 0.034]
-        V, N, F, prof = lathe_mesh(ys, rs)
-        vpos = np.array([-0.010, LIFT, -0.030])
-        V, N = place(V, N, np.eye(3), vpos)
-        f = os.path.join(ASSETS, 'H_vase.obj')
-        write_obj(f, V, N, F)
-        objs.append(dict(name='vase_Al', kind='lathe', base=vpos.tolist(), ys=ys, rs=rs,
-                         verts=V, mi={'type': 'obj', 'filename': f, 'face_normals': False,
-                                      'bsdf': {'type': 'roughconductor', 'material': 'Al',
-                                               'distribution': 'ggx', 'alpha': 0.2}}))
+        objs.append(lathe_object('vase_Al', 'H_vase.obj', ys, rs, [-0.010, LIFT, -0.030],
+                                 {'type': 'roughconductor', 'material': 'Al', 'distribution': 'ggx', 'alpha': 0.2}))
         # chrome sphere, 0.08 m diameter
-        c = [0.095, 0.040 + LIFT, 0.050]
-        objs.append(dict(name='sphere_Cr', kind='sphere', center=c, radius=0.040,
-                         mi={'type': 'sphere', 'center': c, 'radius': 0.040,
-                             'bsdf': {'type': 'roughconductor', 'material': 'Cr',
-                                      'distribution': 'ggx', 'alpha': 0.1}}))
+        objs.append(sphere_object('sphere_Cr', [0.095, 0.040 + LIFT, 0.050], 0.040,
+                                  {'type': 'roughconductor', 'material': 'Cr', 'distribution': 'ggx', 'alpha': 0.1}))
         # copper box 0.07 m a side, turned 35 deg about the vertical
-        size = [0.07, 0.07, 0.07]
-        Rb = rot_y(35.0)
-        bpos = np.array([-0.090, 0.035 + LIFT, 0.050])
-        V, N, UV, F = box_mesh(size)
-        V, N = place(V, N, Rb, bpos)
-        f = os.path.join(ASSETS, 'H_box.obj')
-        write_obj(f, V, N, F, UV)
-        objs.append(dict(name='box_Cu', kind='box', center=bpos.tolist(), size=size, R=Rb.tolist(),
-                         verts=V, mi={'type': 'obj', 'filename': f, 'face_normals': True,
-                                      'bsdf': {'type': 'roughconductor', 'material': 'Cu',
-                                               'distribution': 'ggx', 'alpha': 0.3}}))
+        objs.append(box_object('box_Cu', 'H_box.obj', [0.07, 0.07, 0.07], 35.0, [-0.090, 0.035 + LIFT, 0.050],
+                               {'type': 'roughconductor', 'material': 'Cu', 'distribution': 'ggx', 'alpha': 0.3}))
     elif name == 'G':
         # glazed ceramic jug/vase, 0.20 m tall: blue glaze = rough dielectric coating over diffuse
         ys = [0.0, 0.015, 0.06, 0.11, 0.15, 0.18, 0.20]
         rs = [0.042, 0.052, 0.060, 0.054, 0.036, 0.032, 0.038]
-        V, N, F, prof = lathe_mesh(ys, rs)
-        vpos = np.array([0.045, LIFT, -0.040])
-        V, N = place(V, N, np.eye(3), vpos)
-        f = os.path.join(ASSETS, 'G_vase.obj')
-        write_obj(f, V, N, F)
-        objs.append(dict(name='vase_glaze', kind='lathe', base=vpos.tolist(), ys=ys, rs=rs,
-                         verts=V, mi={'type': 'obj', 'filename': f, 'face_normals': False,
-                                      'bsdf': {'type': 'roughplastic', 'distribution': 'ggx',
-                                               'alpha': 0.06, 'int_ior': 1.5,
-                                               'diffuse_reflectance': {'type': 'rgb', 'value': [0.07, 0.22, 0.42]}}}))
+        objs.append(lathe_object('vase_glaze', 'G_vase.obj', ys, rs, [0.045, LIFT, -0.040],
+                                 {'type': 'roughplastic', 'distribution': 'ggx', 'alpha': 0.06, 'int_ior': 1.5,
+                                  'diffuse_reflectance': {'type': 'rgb', 'value': [0.07, 0.22, 0.42]}}))
         # wooden block 0.12 x 0.05 x 0.07, procedural wood bitmap
-        size = [0.12, 0.05, 0.07]
-        Rb = rot_y(-20.0)
-        bpos = np.array([-0.085, 0.025 + LIFT, -0.020])
-        V, N, UV, F = box_mesh(size, uv_scale=0.15)
-        V, N = place(V, N, Rb, bpos)
-        f = os.path.join(ASSETS, 'G_wood.obj')
-        write_obj(f, V, N, F, UV)
-        objs.append(dict(name='block_wood', kind='box', center=bpos.tolist(), size=size, R=Rb.tolist(),
-                         verts=V, mi={'type': 'obj', 'filename': f, 'face_normals': True,
-                                      'bsdf': {'type': 'diffuse', 'reflectance': {
-                                          'type': 'bitmap', 'filename': os.path.join(ASSETS, 'wood_albedo.exr'),
-                                          'filter_type': 'bilinear', 'wrap_mode': 'repeat'}}}))
+        objs.append(box_object('block_wood', 'G_wood.obj', [0.12, 0.05, 0.07], -20.0, [-0.085, 0.025 + LIFT, -0.020],
+                               {'type': 'diffuse', 'reflectance': {
+                                   'type': 'bitmap', 'filename': os.path.join(ASSETS, 'wood_albedo.exr'),
+                                   'filter_type': 'bilinear', 'wrap_mode': 'repeat'}}, uv_scale=0.15))
         # gold sphere, 0.07 m diameter
-        c = [0.110, 0.035 + LIFT, 0.060]
-        objs.append(dict(name='sphere_Au', kind='sphere', center=c, radius=0.035,
-                         mi={'type': 'sphere', 'center': c, 'radius': 0.035,
-                             'bsdf': {'type': 'roughconductor', 'material': 'Au',
-                                      'distribution': 'ggx', 'alpha': 0.25}}))
+        objs.append(sphere_object('sphere_Au', [0.110, 0.035 + LIFT, 0.060], 0.035,
+                                  {'type': 'roughconductor', 'material': 'Au', 'distribution': 'ggx', 'alpha': 0.25}))
         # dark red rubber torus lying flat
         Rt, rt = 0.036, 0.013
         tpos = np.array([-0.030, rt + LIFT, 0.085])
@@ -603,71 +593,40 @@ def build_scene_geometry(name):
         ]
         y0 = LIFT
         for bname, size, bx, bz, turn, rgb in books:
-            Rb = rot_y(turn)
-            bpos = np.array([bx, y0 + size[1] / 2, bz])
+            objs.append(box_object(bname, 'I_%s.obj' % bname, size, turn, [bx, y0 + size[1] / 2, bz],
+                                   {'type': 'diffuse', 'reflectance': {'type': 'rgb', 'value': rgb}}))
             y0 += size[1] + LIFT
-            V, N, UV, F = box_mesh(size)
-            V, N = place(V, N, Rb, bpos)
-            f = os.path.join(ASSETS, 'I_%s.obj' % bname)
-            write_obj(f, V, N, F, UV)
-            objs.append(dict(name=bname, kind='box', center=bpos.tolist(), size=size, R=Rb.tolist(),
-                             verts=V, mi={'type': 'obj', 'filename': f, 'face_normals': True,
-                                          'bsdf': {'type': 'diffuse', 'reflectance': {'type': 'rgb', 'value': rgb}}}))
         # (c) grey granite-like stone sphere, 0.056 m diameter, diffuse with a procedural albedo,
         #     in front of the book stack (hides part of it from the camera)
         stex = os.path.join(ASSETS, 'I_stone_albedo.exr')
         make_stone_texture(stex)
-        c = [0.035, 0.028 + LIFT, 0.058]
-        objs.append(dict(name='sphere_stone', kind='sphere', center=c, radius=0.028,
-                         mi={'type': 'sphere', 'center': c, 'radius': 0.028,
-                             'bsdf': {'type': 'diffuse', 'reflectance': {
-                                 'type': 'bitmap', 'filename': stex, 'filter_type': 'bilinear', 'wrap_mode': 'repeat'}}}))
+        objs.append(sphere_object('sphere_stone', [0.035, 0.028 + LIFT, 0.058], 0.028,
+                                  {'type': 'diffuse', 'reflectance': {
+                                      'type': 'bitmap', 'filename': stex, 'filter_type': 'bilinear',
+                                      'wrap_mode': 'repeat'}}))
         # (d) satin brass cylinder, 0.042 m diameter x 0.175 m, rough conductor (GGX alpha 0.32)
         #     with RGB brass constants, in front of the mug (hides part of it).  Its height also
         #     lifts the object centre to y ~ 0.088 m, which keeps truth/near_2 (the low front
         #     light, 0.22 m from the centre) above the 5 cm light floor.
-        ys = [0.0, 0.175]
-        rs = [0.021, 0.021]
-        V, N, F, _ = lathe_mesh(ys, rs, n_seg=160, n_prof=2)
-        cbase = np.array([-0.042, LIFT, 0.060])
-        V, N = place(V, N, np.eye(3), cbase)
-        f = os.path.join(ASSETS, 'I_cylinder.obj')
-        write_obj(f, V, N, F)
-        objs.append(dict(name='cylinder_brass', kind='lathe', base=cbase.tolist(), ys=ys, rs=rs,
-                         verts=V, mi={'type': 'obj', 'filename': f, 'face_normals': False,
-                                      'bsdf': {'type': 'roughconductor', 'distribution': 'ggx', 'alpha': 0.32,
-                                               'eta': {'type': 'rgb', 'value': [0.444, 0.527, 1.094]},
-                                               'k': {'type': 'rgb', 'value': [3.695, 2.765, 1.829]}}}))
+        objs.append(lathe_object('cylinder_brass', 'I_cylinder.obj', [0.0, 0.175], [0.021, 0.021],
+                                 [-0.042, LIFT, 0.060],
+                                 {'type': 'roughconductor', 'distribution': 'ggx', 'alpha': 0.32,
+                                  'eta': {'type': 'rgb', 'value': [0.444, 0.527, 1.094]},
+                                  'k': {'type': 'rgb', 'value': [3.695, 2.765, 1.829]}}, n_seg=160, n_prof=2))
     elif name == 'J':
         # (a) terracotta flowerpot, 0.118 m tall, 0.13 m across the rim band: closed lathe,
         #     orange-brown diffuse under a rough plastic coat (GGX alpha 0.5)
         ys = [0.0, 0.004, 0.090, 0.094, 0.100, 0.112, 0.118]
         rs = [0.040, 0.042, 0.057, 0.063, 0.065, 0.065, 0.062]
-        V, N, F, _ = lathe_mesh(ys, rs)
-        ppos = np.array([0.070, LIFT, -0.055])
-        V, N = place(V, N, np.eye(3), ppos)
-        f = os.path.join(ASSETS, 'J_pot.obj')
-        write_obj(f, V, N, F)
-        objs.append(dict(name='pot_terracotta', kind='lathe', base=ppos.tolist(), ys=ys, rs=rs,
-                         verts=V, mi={'type': 'obj', 'filename': f, 'face_normals': False,
-                                      'bsdf': {'type': 'roughplastic', 'distribution': 'ggx',
-                                               'alpha': 0.5, 'int_ior': 1.5,
-                                               'diffuse_reflectance': {'type': 'rgb', 'value': [0.42, 0.16, 0.075]}}}))
+        objs.append(lathe_object('pot_terracotta', 'J_pot.obj', ys, rs, [0.070, LIFT, -0.055],
+                                 {'type': 'roughplastic', 'distribution': 'ggx', 'alpha': 0.5, 'int_ior': 1.5,
+                                  'diffuse_reflectance': {'type': 'rgb', 'value': [0.42, 0.16, 0.075]}}))
         # (b) black lacquered box (tea caddy) 0.068 x 0.170 x 0.068 standing upright, turned 28 deg:
         #     near-black base under a polished coat (GGX alpha 0.05).  Its height lifts the object
         #     centre to y ~ 0.085 m, which keeps truth/near_2 above the 5 cm light floor.
-        size = [0.068, 0.170, 0.068]
-        Rb = rot_y(28.0)
-        bpos = np.array([-0.090, 0.085 + LIFT, -0.050])
-        V, N, UV, F = box_mesh(size)
-        V, N = place(V, N, Rb, bpos)
-        f = os.path.join(ASSETS, 'J_box.obj')
-        write_obj(f, V, N, F, UV)
-        objs.append(dict(name='box_lacquer', kind='box', center=bpos.tolist(), size=size, R=Rb.tolist(),
-                         verts=V, mi={'type': 'obj', 'filename': f, 'face_normals': True,
-                                      'bsdf': {'type': 'roughplastic', 'distribution': 'ggx',
-                                               'alpha': 0.05, 'int_ior': 1.5,
-                                               'diffuse_reflectance': {'type': 'rgb', 'value': [0.012, 0.011, 0.010]}}}))
+        objs.append(box_object('box_lacquer', 'J_box.obj', [0.068, 0.170, 0.068], 28.0, [-0.090, 0.085 + LIFT, -0.050],
+                               {'type': 'roughplastic', 'distribution': 'ggx', 'alpha': 0.05, 'int_ior': 1.5,
+                                'diffuse_reflectance': {'type': 'rgb', 'value': [0.012, 0.011, 0.010]}}))
         # (c) pale wooden bowl, 0.134 m across, 6 mm wall, rounded rim, tipped 32 deg towards the
         #     camera (opening up and forward, so its inside shows), diffuse with a pale-wood
         #     texture; in front of the box and the pot (hides the foot of the box)
@@ -688,11 +647,8 @@ def build_scene_geometry(name):
         objs.append(bowl)
         # (d) satin silver sphere, 0.044 m diameter (GGX alpha 0.25), front right, hides part of
         #     the foot of the pot
-        c = [0.095, 0.022 + LIFT, 0.075]
-        objs.append(dict(name='sphere_Ag', kind='sphere', center=c, radius=0.022,
-                         mi={'type': 'sphere', 'center': c, 'radius': 0.022,
-                             'bsdf': {'type': 'roughconductor', 'material': 'Ag',
-                                      'distribution': 'ggx', 'alpha': 0.25}}))
+        objs.append(sphere_object('sphere_Ag', [0.095, 0.022 + LIFT, 0.075], 0.022,
+                                  {'type': 'roughconductor', 'material': 'Ag', 'distribution': 'ggx', 'alpha': 0.25}))
     elif name == 'K':
         # (a) tall green glass-glazed bottle, 0.205 m (lathe), GGX alpha 0.08 coat over green, with
         #     (a') a round glass stopper (analytic sphere, r 0.012 m, 4 mm sunk into the neck),
@@ -701,16 +657,9 @@ def build_scene_geometry(name):
                  'diffuse_reflectance': {'type': 'rgb', 'value': [0.025, 0.17, 0.055]}}
         ys = [0.0, 0.003, 0.020, 0.100, 0.125, 0.145, 0.160, 0.195, 0.200, 0.205]
         rs = [0.030, 0.033, 0.034, 0.034, 0.030, 0.018, 0.011, 0.010, 0.012, 0.0115]
-        V, N, F, _ = lathe_mesh(ys, rs, n_prof=300)
-        tpos = np.array([0.040, LIFT, -0.060])
-        V, N = place(V, N, np.eye(3), tpos)
-        f = os.path.join(ASSETS, 'K_bottle.obj')
-        write_obj(f, V, N, F)
-        objs.append(dict(name='bottle_glass', kind='lathe', base=tpos.tolist(), ys=ys, rs=rs,
-                         verts=V, mi={'type': 'obj', 'filename': f, 'face_normals': False, 'bsdf': dict(glaze)}))
-        c = [0.040, 0.205 + 0.008 + LIFT, -0.060]
-        objs.append(dict(name='stopper_glass', kind='sphere', center=c, radius=0.012,
-                         mi={'type': 'sphere', 'center': c, 'radius': 0.012, 'bsdf': dict(glaze)}))
+        objs.append(lathe_object('bottle_glass', 'K_bottle.obj', ys, rs, [0.040, LIFT, -0.060], dict(glaze),
+                                 n_prof=300))
+        objs.append(sphere_object('stopper_glass', [0.040, 0.205 + 0.008 + LIFT, -0.060], 0.012, dict(glaze)))
         # (b) matte white plaster bust, 0.135 m tall: smooth union of a rounded pedestal, shoulders,
         #     neck, head, nose and a bun (implicit surface, marching cubes), turned 20 deg
         prims = [
@@ -974,7 +923,6 @@ def main():
 
     variant = pick_variant(args.variant)
     import mitsuba as mi
-    import drjit as dr
     mi.set_variant(variant)
     mi.set_log_level(mi.LogLevel.Warn)
 
