@@ -440,7 +440,7 @@ def _footprint(lens, pixel, radius_deg):
 
 
 def _glow_basis(px, py, footprints, reach):
-    """Per light, the pixels of (px, py) its glow reaches (indices, (P_j,)) and there the hat functions of a
+    """Per light, the pixels of (px, py) (float64) its glow reaches (indices, (P_j,)) and there the hat functions of a
     radial profile (a knot every pixel, K = reach + 2) averaged over its footprint's samples ((P_j, K)): a
     source's glow is the profile of a point spread over the source."""
     k_n = reach + 2
@@ -450,9 +450,8 @@ def _glow_basis(px, py, footprints, reach):
         spread = float(np.max(np.hypot(*(fp - centre).T)))
         cols = np.flatnonzero(np.hypot(px - centre[0], py - centre[1]) < reach + spread)
         part = np.zeros((len(cols), k_n))
-        _hat_sums(np.ascontiguousarray(px[cols], np.float64), np.ascontiguousarray(py[cols], np.float64),
-                  np.ascontiguousarray(fp[:, 0], np.float64), np.ascontiguousarray(fp[:, 1], np.float64),
-                  float(reach), part)
+        _hat_sums(px[cols], py[cols], np.ascontiguousarray(fp[:, 0], np.float64),
+                  np.ascontiguousarray(fp[:, 1], np.float64), float(reach), part)
         out.append((cols, part))
     return out
 
@@ -558,7 +557,7 @@ def _glow_amplitudes(lum, clipped, points, cores, back, lens=None):
     pix = np.unique(np.concatenate(idx))
     if len(pix) < 4 * len(points):
         return None
-    py, px = np.divmod(pix, w)
+    py, px = (c.astype(np.float64) for c in np.divmod(pix, w))
     dist = np.stack([np.hypot(px - d.pixel[0], py - d.pixel[1]) for d in points])  # (J, P)
     e = lum.reshape(-1)[pix] - back[np.argmin(dist, axis=0)]
     scale = max(float(np.max(e)), 1e-12)
@@ -571,7 +570,7 @@ def _glow_amplitudes(lum, clipped, points, cores, back, lens=None):
             fps = [_footprint(lens, d.pixel, radius) if lens is not None else np.asarray(d.pixel, float)[None]
                    for d in points]
             near = [f for r, f in sorted(fits.items(), key=lambda rf: abs(rf[0] - radius)) if f is not None]
-            fits[radius] = _fit_glow(_glow_basis(px.astype(float), py.astype(float), fps, reach), wgt, target,
+            fits[radius] = _fit_glow(_glow_basis(px, py, fps, reach), wgt, target,
                                      near[0][0] if near else None)  # from the nearest radius's amplitudes
         return fits[radius]
 
