@@ -16,6 +16,15 @@ from vidcomp.probe.detect import LightDetector
 from vidcomp.probe.synthetic import fisheye_lens, render_probe
 
 
+def row(label, model, det, frame, clipped=None):
+    """Time ``det`` on ``frame`` (after one warm-up call) and GaussianBlur on its luminance; print a table row."""
+    det.detect(frame, clipped)
+    t, s = timeit(lambda: det.detect(frame, clipped), repeat=15)
+    lum = frame[..., 1].copy()
+    tb, _ = timeit(lambda: cv2.GaussianBlur(lum, (0, 0), det.sigma), repeat=15)
+    print(f"| {label} | {model} | {1e3 * t:.2f} +- {1e3 * s:.2f} | {1e3 * tb:.2f} | {t / tb:.1f} |", flush=True)
+
+
 def main():
     cv2.setNumThreads(1)
     import numba
@@ -29,25 +38,13 @@ def main():
         det = LightDetector(lens)
         for n in (0, 1, 8):
             dirs = [d / np.linalg.norm(d) for d in rng.normal(size=(n, 3)) + [0, 0, 1.5]]
-            frame = render_probe(lens, [(d, 1.0) for d in dirs], rng=rng)
-            det.detect(frame)
-            t, s = timeit(lambda: det.detect(frame), repeat=15)
-            lum = frame[..., 1].copy()
-            tb, _ = timeit(lambda: cv2.GaussianBlur(lum, (0, 0), det.sigma), repeat=15)
-            print(f"| {n} | {model} | {1e3 * t:.2f} +- {1e3 * s:.2f} | {1e3 * tb:.2f} | {t / tb:.1f} |", flush=True)
+            row(n, model, det, render_probe(lens, [(d, 1.0) for d in dirs], rng=rng))
         dirs = [d / np.linalg.norm(d) for d in rng.normal(size=(3, 3)) + [0, 0, 1.5]]
         frame = render_probe(lens, [(dirs[0], 40.0), (dirs[1], 0.5), (dirs[2], 0.2)], rng=rng)
         clipped = frame.max(axis=2) >= 1.0
         frame = np.minimum(frame, 1.0)
-        det.detect(frame, clipped)
-        t, s = timeit(lambda: det.detect(frame, clipped), repeat=15)
-        points = LightDetector(lens, round_sources=False)
-        tp, sp = timeit(lambda: points.detect(frame, clipped), repeat=15)
-        lum = frame[..., 1].copy()
-        tb, _ = timeit(lambda: cv2.GaussianBlur(lum, (0, 0), det.sigma), repeat=15)
-        print(f"| 3, 1 clipped | {model} | {1e3 * t:.2f} +- {1e3 * s:.2f} | {1e3 * tb:.2f} | {t / tb:.1f} |", flush=True)
-        print(f"| 3, 1 clipped, glows as points | {model} | {1e3 * tp:.2f} +- {1e3 * sp:.2f} | {1e3 * tb:.2f} | "
-              f"{tp / tb:.1f} |", flush=True)
+        row("3, 1 clipped", model, det, frame, clipped)
+        row("3, 1 clipped, glows as points", model, LightDetector(lens, round_sources=False), frame, clipped)
 
 
 if __name__ == "__main__":

@@ -27,6 +27,16 @@ def _match(dets, d):
     return best, math.degrees(math.acos(np.clip(best.direction @ d, -1, 1)))
 
 
+def _assert_relative(dets, ref, lights, bounds):
+    """Each (direction, intensity) of ``lights`` is detected within PROBE's max_deg, its intensity relative to
+    ``ref``'s within its bound of the true ratio (``ref`` the brightest, intensity 1)."""
+    for (d, inten), bound in zip(lights, bounds):
+        det, e = _match(dets, d)
+        assert e < PROBE["max_deg"]
+        ratio = float(det.intensity.mean() / ref.intensity.mean()) / inten
+        assert abs(ratio - 1) < bound, (inten, ratio)
+
+
 @pytest.mark.parametrize("model", ["fisheye", "omnidir"])
 def test_directions_and_relative_intensities(model):
     lens = fisheye_lens(model=model)
@@ -181,11 +191,7 @@ def test_clipped_close_pair_and_a_dim_light_keep_their_ratios():
     assert len(dets) == 3
     ref = _match(dets, a)[0]
     assert ref.saturated and _match(dets, b)[0].saturated and not _match(dets, c)[0].saturated
-    for d, inten in truth[1:]:
-        det, e = _match(dets, d)
-        assert e < PROBE["max_deg"]
-        ratio = float(det.intensity.mean() / ref.intensity.mean()) / inten
-        assert abs(ratio - 1) < PROBE["rel_intensity"], (inten, ratio)
+    _assert_relative(dets, ref, truth[1:], [PROBE["rel_intensity"]] * 2)
 
 
 def test_a_lossy_probe_keeps_its_clipped_cores(tmp_path):
@@ -253,8 +259,4 @@ def test_round_sources_near_the_image_circle_keep_their_ratios():
     assert len(dets) == 3
     ref = _match(dets, truth[0][0])[0]
     assert ref.saturated and _match(dets, truth[1][0])[0].saturated and not _match(dets, truth[2][0])[0].saturated
-    for (d, inten), bound in zip(truth[1:], (PROBE_ROUND_SOURCES["edge"], PROBE_ROUND_SOURCES["dim"])):
-        det, e = _match(dets, d)
-        assert e < PROBE["max_deg"]
-        ratio = float(det.intensity.mean() / ref.intensity.mean()) / inten
-        assert abs(ratio - 1) < bound, (inten, ratio)
+    _assert_relative(dets, ref, truth[1:], [PROBE_ROUND_SOURCES["edge"], PROBE_ROUND_SOURCES["dim"]])
