@@ -229,7 +229,7 @@ def recover_depth(outer: Dataset, inner: Dataset, *, z_range=None, min_confidenc
     s0 = (outer.radius / inner.radius) ** 2  # the inverse-square factor at the centre
     priors = np.array([GAIN_PRIOR, INDIRECT_PRIOR, INDIRECT_PRIOR, SURROUNDINGS_PRIOR])
     res_r = np.empty((len(lights), h, w), np.float32)  # per inner light: log mismatch, its share, and its
-    res_w = np.empty((len(lights), h, w), np.float32)  # surroundings term (_indirect_cost)
+    res_s = np.empty((len(lights), h, w), np.float32)  # surroundings term (_indirect_cost)
     res_b = np.empty((len(lights), h, w), np.float32)
 
     def evaluate(z):
@@ -241,11 +241,11 @@ def recover_depth(outer: Dataset, inner: Dataset, *, z_range=None, min_confidenc
         cnt = np.zeros((h, w), np.int16)
         for k, ls in enumerate(lights):
             pred, flags = depth_relight(stack, pts, geo, ls, planar=planar)
-            _residuals(pred, logobs[k], share[k], logfloor, flags, around[k], inside, res_r[k], res_w[k], res_b[k],
+            _residuals(pred, logobs[k], share[k], logfloor, flags, around[k], inside, res_r[k], res_s[k], res_b[k],
                        wsum, cnt)
         # the light from other surfaces, fitted per pixel (_indirect_cost); then each sample's truncated
         # squared mismatch after it
-        _indirect_cost(res_r, res_w, res_b, pts, inner_pos, outer_c, float(outer.radius), s0, priors,
+        _indirect_cost(res_r, res_s, res_b, pts, inner_pos, outer_c, float(outer.radius), s0, priors,
                        INDIRECT_SAMPLES, GAIN_CLIP, TRUNCATION * TRUNCATION, acc)
         evaluations += 1
         if progress is not None:
