@@ -149,17 +149,49 @@ def main(root):
     check(dplane.max() < 1e-3, 'all non-mask pixels back-project onto the table or the wall (max %.1e m)' % dplane.max())
 
     # hand check of one pixel: a ray through a pixel of the sphere, intersected analytically
-    sph = [o for o in objs if o['kind'] == 'sphere'][0]
-    cc = (np.array(sph['center']) - O) @ Rcw.T          # sphere centre, camera frame
-    u0, v0 = (Km @ (cc / cc[2]))[:2]
-    u, v = int(round(u0)), int(round(v0))
-    d = Kinv @ np.array([u, v, 1.0])                     # z component 1
-    # |t d - cc|^2 = r^2, t = z-depth since d_z = 1
-    a_, b_, c_ = d @ d, -2 * d @ cc, cc @ cc - sph['radius'] ** 2
-    t = (-b_ - math.sqrt(b_ * b_ - 4 * a_ * c_)) / (2 * a_)
-    print('     hand check: sphere %s centre projects to (%.2f, %.2f); pixel (%d, %d): analytic z = %.6f m, depth_true = %.6f m, mask = %d'
-          % (sph['name'], u0, v0, u, v, t, depth[v, u], mask[v, u]))
-    check(abs(t - depth[v, u]) < 2e-4 and mask[v, u], 'hand-computed z-depth of a sphere pixel matches depth_true')
+    # (a scene without a sphere: of its first object, see below)
+    sphs = [o for o in objs if o['kind'] == 'sphere']
+    if sphs:
+        sph = sphs[0]
+        cc = (np.array(sph['center']) - O) @ Rcw.T          # sphere centre, camera frame
+        u0, v0 = (Km @ (cc / cc[2]))[:2]
+        u, v = int(round(u0)), int(round(v0))
+        d = Kinv @ np.array([u, v, 1.0])                     # z component 1
+        # |t d - cc|^2 = r^2, t = z-depth since d_z = 1
+        a_, b_, c_ = d @ d, -2 * d @ cc, cc @ cc - sph['radius'] ** 2
+        t = (-b_ - math.sqrt(b_ * b_ - 4 * a_ * c_)) / (2 * a_)
+        print('     hand check: sphere %s centre projects to (%.2f, %.2f); pixel (%d, %d): analytic z = %.6f m, depth_true = %.6f m, mask = %d'
+              % (sph['name'], u0, v0, u, v, t, depth[v, u], mask[v, u]))
+        check(abs(t - depth[v, u]) < 2e-4 and mask[v, u], 'hand-computed z-depth of a sphere pixel matches depth_true')
+    else:
+        # no analytic sphere (scene M): the pixel of the first object's centre (a lathe: the
+        # point of its axis at half height), its ray marched in 0.1 mm steps through the
+        # analytic inside tests of all objects, the first entry refined by bisection
+        o = objs[0]
+        if o['kind'] == 'lathe':
+            pw0 = np.array(o['base']) + np.array([0.0, o['ys'][-1] / 2, 0.0])
+        else:
+            pw0 = np.asarray(o['verts']).mean(0)
+        cc = (pw0 - O) @ Rcw.T
+        u0, v0 = (Km @ (cc / cc[2]))[:2]
+        u, v = int(round(u0)), int(round(v0))
+        d = Kinv @ np.array([u, v, 1.0])                 # z component 1: t is the z-depth
+        inside = lambda t: np.any([R.inside_object(q, to_world(t[:, None] * d[None]))
+                                   for q in objs], axis=0)
+        ts = np.arange(0.2, 2.0, 1e-4)
+        hit = inside(ts)
+        k0 = int(np.argmax(hit)) if hit.any() else 1
+        lo, hi = ts[k0 - 1], ts[k0]
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            if inside(np.array([mid]))[0]:
+                hi = mid
+            else:
+                lo = mid
+        t = 0.5 * (lo + hi) if hit.any() else float('nan')
+        print('     hand check: %s centre point projects to (%.2f, %.2f); pixel (%d, %d): analytic z = %.6f m (ray marched, bisected), depth_true = %.6f m, mask = %d'
+              % (o['name'], u0, v0, u, v, t, depth[v, u], mask[v, u]))
+        check(abs(t - depth[v, u]) < 2e-4 and mask[v, u], 'hand-computed z-depth of a %s pixel matches depth_true' % o['kind'])
 
     # ---------------------------------------------------------------- Mitsuba's own camera vs K
     variant = R.pick_variant('auto')

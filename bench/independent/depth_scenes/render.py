@@ -486,6 +486,55 @@ def make_pale_wood_texture(path):
     write_exr(path, img.clip(0.1, 0.7))
 
 
+# ----------------------------------------------------------------------------- scenes L, M helpers
+def make_cork_texture(path):
+    """Cork albedo for the cork drum of scene L: warm brown, mottled, with dark pores and a few
+    pale granules.  Periodic in both directions (wrap-mode noise), so the seam of the revolved
+    mesh does not show.  Linear albedo about 0.08-0.50."""
+    if os.path.exists(path):
+        return
+    Ht, Wt = 512, 512
+    mott = smooth_noise((Ht, Wt), [(14.0, 1.0), (4.0, 0.6)], 61)
+    fine = smooth_noise((Ht, Wt), [(1.2, 1.0)], 62)
+    pores = smooth_noise((Ht, Wt), [(2.0, 1.0)], 63)
+    a = 0.30 * (1 + 0.14 * mott / np.abs(mott).max() * 2 + 0.06 * fine)
+    dark = 1 / (1 + np.exp(-(pores - 1.9) * 5))       # dark pores
+    pale = 1 / (1 + np.exp((pores + 2.1) * 5))        # pale granules
+    a = a * (1 - 0.65 * dark) * (1 + 0.5 * pale)
+    tint = np.array([1.0, 0.72, 0.45])
+    write_exr(path, (a[..., None] * tint[None, None, :]).clip(0.03, 0.6))
+
+
+def cylinder_uv_mesh(r, h, n_seg=160, n_cap=12, n_side=24, u_repeat=2.0):
+    """Closed cylinder of radius r and height h about the local y axis, base at y = 0, with uv:
+    u = u_repeat * theta / 2 pi, v = arc length along the profile (bottom pole, up the side,
+    top pole) over its total length.  Sharp rims (duplicated profile points)."""
+    rb = np.linspace(0.0, r, n_cap + 1)
+    ys = np.linspace(0.0, h, n_side + 1)
+    rho = np.concatenate([rb, np.full(n_side + 1, r), rb[::-1]])
+    y = np.concatenate([np.zeros(n_cap + 1), ys, np.full(n_cap + 1, h)])
+    nrho = np.concatenate([np.zeros(n_cap + 1), np.ones(n_side + 1), np.zeros(n_cap + 1)])
+    ny = np.concatenate([-np.ones(n_cap + 1), np.zeros(n_side + 1), np.ones(n_cap + 1)])
+    P = np.stack([rho, y], 1)
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(P, axis=0), axis=1))])
+    return revolve_profile(rho, y, nrho, ny, s / s[-1], n_seg=n_seg, u_repeat=u_repeat)
+
+
+def open_box_parts(size, t):
+    """An open box (a cubby lying on its side): floor, ceiling, two side walls and a back wall
+    of thickness t, the open face towards local +z.  Local frame: base centre at the origin.
+    Returns [(centre, size)] of five boxes that touch but do not overlap (no coplanar faces
+    outside)."""
+    X, Y, Z = size
+    return [
+        ((0.0, t / 2, 0.0), [X, t, Z]),                              # floor
+        ((0.0, Y - t / 2, 0.0), [X, t, Z]),                          # ceiling
+        ((-X / 2 + t / 2, Y / 2, 0.0), [t, Y - 2 * t, Z]),           # left wall
+        ((X / 2 - t / 2, Y / 2, 0.0), [t, Y - 2 * t, Z]),            # right wall
+        ((0.0, Y / 2, -Z / 2 + t / 2), [X - 2 * t, Y - 2 * t, t]),   # back wall
+    ]
+
+
 # ----------------------------------------------------------------------------- scenes
 def lathe_object(name, asset, ys, rs, base, bsdf, **lathe_kw):
     """A solid of revolution standing at ``base`` (world): its OBJ in ASSETS and its object dict."""
@@ -707,6 +756,65 @@ def build_scene_geometry(name):
                          verts=V, mi={'type': 'obj', 'filename': f, 'face_normals': False,
                                       'bsdf': {'type': 'roughconductor', 'material': 'Cu',
                                                'distribution': 'ggx', 'alpha': 0.15}}))
+    elif name == 'L':
+        # (a) open box lying on its side (a cubby), opening towards the camera, turned 25 deg so
+        #     that it opens to the right, towards the other objects: 0.13 x 0.10 x 0.09 m, 6 mm
+        #     walls, five touching boxes; pale blue-grey matte paint (diffuse)
+        Rb = rot_y(25.0)
+        cbase = np.array([-0.075, LIFT, -0.030])
+        parts, Vs, Ns, Fs, nv = [], [], [], [], 0
+        for pc, ps in open_box_parts([0.13, 0.10, 0.09], 0.006):
+            pcw = cbase + Rb @ np.array(pc)
+            V, N, _, F = box_mesh(ps)
+            V, N = place(V, N, Rb, pcw)
+            parts.append(dict(kind='box', center=pcw.tolist(), size=ps, R=Rb.tolist()))
+            Vs.append(V); Ns.append(N); Fs.append(F + nv); nv += len(V)
+        V, N, F = np.vstack(Vs), np.vstack(Ns), np.vstack(Fs)
+        f = os.path.join(ASSETS, 'L_cubby.obj')
+        write_obj(f, V, N, F)
+        objs.append(dict(name='cubby_painted', kind='compound', parts=parts, verts=V,
+                         mi={'type': 'obj', 'filename': f, 'face_normals': True,
+                             'bsdf': {'type': 'diffuse', 'reflectance': {'type': 'rgb', 'value': [0.50, 0.53, 0.57]}}}))
+        # (b) satin nickel sphere, 0.054 m diameter (GGX alpha 0.38), inside the cubby on its
+        #     floor, in the right half near the opening: lit by and lighting the inner walls
+        rs_ = 0.027
+        scw = cbase + Rb @ np.array([0.022, 0.006 + LIFT + rs_, 0.006])
+        objs.append(sphere_object('sphere_Ni', [round(float(x), 6) for x in scw], rs_,
+                                  {'type': 'roughconductor', 'material': 'Ni_palik', 'distribution': 'ggx',
+                                   'alpha': 0.38}))
+        # (c) glossy mustard-yellow pepper mill, 0.185 m (lathe with a waist), GGX alpha 0.15 coat;
+        #     right back, beside the cubby's opening.  Its height lifts the object centre to
+        #     y ~ 0.093 m, which keeps truth/near_2 above the 5 cm light floor.
+        ys = [0.0, 0.006, 0.030, 0.070, 0.100, 0.125, 0.150, 0.165, 0.178, 0.185]
+        rs = [0.027, 0.030, 0.031, 0.024, 0.022, 0.026, 0.030, 0.024, 0.012, 0.006]
+        objs.append(lathe_object('mill_mustard', 'L_mill.obj', ys, rs, [0.075, LIFT, -0.045],
+                                 {'type': 'roughplastic', 'distribution': 'ggx', 'alpha': 0.15, 'int_ior': 1.5,
+                                  'diffuse_reflectance': {'type': 'rgb', 'value': [0.50, 0.33, 0.06]}},
+                                 n_prof=300))
+        # (d) cork drum, 0.070 m diameter x 0.050 m, diffuse with a procedural cork albedo; front,
+        #     in front of the foot of the mill (hides part of it) and facing the cubby's opening
+        ctex = os.path.join(ASSETS, 'L_cork_albedo.exr')
+        make_cork_texture(ctex)
+        kbase = np.array([0.035, LIFT, 0.060])
+        V, N, UV, F = cylinder_uv_mesh(0.035, 0.050)
+        V, N = place(V, N, np.eye(3), kbase)
+        f = os.path.join(ASSETS, 'L_cork.obj')
+        write_obj(f, V, N, F, UV)
+        objs.append(dict(name='drum_cork', kind='lathe', base=kbase.tolist(), ys=[0.0, 0.050], rs=[0.035, 0.035],
+                         verts=V, mi={'type': 'obj', 'filename': f, 'face_normals': False,
+                                      'bsdf': {'type': 'diffuse', 'reflectance': {
+                                          'type': 'bitmap', 'filename': ctex, 'filter_type': 'bilinear',
+                                          'wrap_mode': 'repeat'}}}))
+    elif name == 'M':
+        # one sage-green plastic vase, 0.285 m tall, 0.16 m across the belly: closed lathe with a
+        # belly, a narrow neck and a flared lip (non-convex profile); mid-albedo diffuse base under
+        # a GGX alpha 0.22 coat.  Nothing else on the table.
+        ys = [0.0, 0.005, 0.030, 0.080, 0.130, 0.180, 0.215, 0.245, 0.270, 0.285]
+        rs = [0.050, 0.055, 0.068, 0.080, 0.070, 0.042, 0.033, 0.040, 0.060, 0.066]
+        objs.append(lathe_object('vase_sage', 'M_vase.obj', ys, rs, [0.0, LIFT, 0.0],
+                                 {'type': 'roughplastic', 'distribution': 'ggx', 'alpha': 0.22, 'int_ior': 1.5,
+                                  'diffuse_reflectance': {'type': 'rgb', 'value': [0.28, 0.38, 0.27]}},
+                                 n_prof=300))
     else:
         raise SystemExit('unknown scene ' + name)
     # object centre: centre of the axis-aligned bounding box of all objects, rounded to 1 mm
@@ -909,7 +1017,7 @@ def world_from_cam(Pc, O, R_cw):
 # ----------------------------------------------------------------------------- main
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument('--scene', required=True, choices=['H', 'G', 'I', 'J', 'K'])
+    ap.add_argument('--scene', required=True, choices=['H', 'G', 'I', 'J', 'K', 'L', 'M'])
     ap.add_argument('--out', required=True)
     ap.add_argument('--spp', type=int, default=64)
     ap.add_argument('--variant', default='auto')
@@ -927,7 +1035,7 @@ def main():
     mi.set_log_level(mi.LogLevel.Warn)
 
     # default dataset-light intensity per scene (chosen with --calibrate, see report)
-    I_DS = {'H': 0.3, 'G': 1.0, 'I': 1.5, 'J': 2.4, 'K': 1.0}[args.scene] if args.intensity is None else args.intensity
+    I_DS = {'H': 0.3, 'G': 1.0, 'I': 1.5, 'J': 2.4, 'K': 1.0, 'L': 2.2, 'M': 2.5}[args.scene] if args.intensity is None else args.intensity
 
     objs, C = build_scene_geometry(args.scene)
     O, R_cw = camera_pose(C)
