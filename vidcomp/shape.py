@@ -102,6 +102,9 @@ GAIN_PRIOR = 0.25      # each pixel's prediction may be scaled by a gain g; log 
 INDIRECT_PRIOR = 1.0   # ... and carry light from other surfaces (_indirect_cost), its terms costing this,
 INDIRECT_SAMPLES = 24  # ... fitted where a pixel has at least this many samples (else the gain alone)
 SURROUNDINGS_PRIOR = 0.001  # ... and the light the surroundings (OUTER's mask outside) reach P with costs this
+BOUNCE_PRIOR = 0.001   # ... and, where the gain alone is fitted, the light one bounce off the visible surfaces costs this
+BOUNCE_PATCHES = 1200  # ... those surfaces as about this many patches (square blocks of pixels)
+BOUNCE_NEAR = 0.01     # ... a patch nearer P than this (metres) is P's own surface: left out
 GAIN_CLIP = 0.3        # ... all estimated from log mismatches clipped to this
 PEAK_RANK = 4          # a pixel's reference level is its this-th brightest sample (a glossy highlight is a few)
 MIN_SAMPLES = 8        # fewer comparable samples than this: the pixel is left empty
@@ -199,15 +202,49 @@ def recover_depth(outer: Dataset, inner: Dataset, *, z_range=None, min_confidenc
     """
     t0 = time.perf_counter()
     check_pair(outer, inner)
+    total = 2 * (coarse + levels * (REFINE + 1))
+    done = [0]
+
+    def tick():
+        done[0] += 1
+        if progress is not None:
+            progress(done[0], total)
+
+    # a first search, with the gain alone where a pixel has few samples; then, from its surface, the light
+    # the visible surfaces send to each pixel (_bounce), and the search again with it
+    args = (outer, inner, z_range, coarse, levels, window, tick)
+    first = _search(*args, None)
+    surface = fill_depth(first.fit, np.ones(first.fit.shape, np.bool_))
+    found = _search(*args, _bounce(surface, outer, inner))
+    return _decide(found, min_confidence, time.perf_counter() - t0, done[0])
+
+
+@dataclass
+class _Search:
+    """What one search leaves for the decision (:func:`_decide`): per pixel the refined depth, its cost,
+    its sample count, its confidence, and whether it was measured, fitted at a range end, and its labels."""
+    zf: np.ndarray
+    eb: np.ndarray
+    nb: np.ndarray
+    confidence: np.ndarray
+    measured: np.ndarray
+    at_end: np.ndarray
+    labels: np.ndarray
+    fit: np.ndarray  # the refined depth where fitted (not at a range end, enough samples), else NaN
+
+
+def _search(outer, inner, z_range, coarse, levels, window, tick, bounce):
+    """The coarse-to-fine search (:func:`recover_depth`); ``bounce`` is :func:`_bounce`'s pair of stacks,
+    or None (the gain alone where a pixel has too few samples for the light from other surfaces)."""
     h, w = outer.height, outer.width
     geo = outer.triangulation.geometry
-    lights = [light_set(outer.triangulation, [PointLight(p, np.ones(1))], 2) for p in inner.positions]
+    channels = 2 if bounce is None else 3
+    lights = [light_set(outer.triangulation, [PointLight(p, np.ones(1))], channels) for p in inner.positions]
     lum = _luminances(inner)
+    bounced = bounce[1] if bounce is not None else np.zeros((len(lum), 1, 1), np.float32)
 
     z0, z1 = _search_range(outer.K, inner.center, inner.radius, h, w, z_range)
     span = z1 - z0
-    evaluations = 0
-    total = coarse + levels * (REFINE + 1)
     radius = window // 2
     labels = (outer.mask.astype(np.int8) if outer.mask is not None else np.zeros((h, w), np.int8))
     inside = labels > 0
@@ -222,18 +259,18 @@ def recover_depth(outer: Dataset, inner: Dataset, *, z_range=None, min_confidenc
     _denoised(lum, near, DENOISE_RADIUS)
     logobs, share, logfloor = _observations(lum)
     del lum
-    stack = _outer_stack(outer, region, near, DENOISE_RADIUS)
+    stack = _outer_stack(outer, region, near, DENOISE_RADIUS, None if bounce is None else bounce[0])
 
     inner_pos = np.ascontiguousarray(inner.positions, np.float64)
     outer_c = np.ascontiguousarray(outer.center, np.float64)
     s0 = (outer.radius / inner.radius) ** 2  # the inverse-square factor at the centre
-    priors = np.array([GAIN_PRIOR, INDIRECT_PRIOR, INDIRECT_PRIOR, SURROUNDINGS_PRIOR])
-    res_r = np.empty((len(lights), h, w), np.float32)  # per inner light: log mismatch, its share, and its
-    res_s = np.empty((len(lights), h, w), np.float32)  # surroundings term (_indirect_cost)
-    res_b = np.empty((len(lights), h, w), np.float32)
+    priors = np.array([GAIN_PRIOR, INDIRECT_PRIOR, INDIRECT_PRIOR, SURROUNDINGS_PRIOR, BOUNCE_PRIOR])
+    res_r = np.empty((len(lights), h, w), np.float32)  # per inner light: log mismatch, its share, its
+    res_s = np.empty((len(lights), h, w), np.float32)  # surroundings term and its one-bounce term
+    res_b = np.empty((len(lights), h, w), np.float32)  # (_indirect_cost)
+    res_e = np.zeros((len(lights), h, w), np.float32)
 
     def evaluate(z):
-        nonlocal evaluations
         pts = backproject(z.astype(np.float32), outer.K)
         planar = np.ascontiguousarray(pts.transpose(2, 0, 1))
         acc = np.zeros((h, w), np.float32)
@@ -241,15 +278,13 @@ def recover_depth(outer: Dataset, inner: Dataset, *, z_range=None, min_confidenc
         cnt = np.zeros((h, w), np.int16)
         for k, ls in enumerate(lights):
             pred, flags = depth_relight(stack, pts, geo, ls, planar=planar)
-            _residuals(pred, logobs[k], share[k], logfloor, flags, around[k], inside, res_r[k], res_s[k], res_b[k],
-                       wsum, cnt)
+            _residuals(pred, logobs[k], share[k], logfloor, flags, around[k], bounced[k], inside, res_r[k],
+                       res_s[k], res_b[k], res_e[k], wsum, cnt)
         # the light from other surfaces, fitted per pixel (_indirect_cost); then each sample's truncated
         # squared mismatch after it
-        _indirect_cost(res_r, res_s, res_b, pts, inner_pos, outer_c, float(outer.radius), s0, priors,
+        _indirect_cost(res_r, res_s, res_b, res_e, pts, inner_pos, outer_c, float(outer.radius), s0, priors,
                        INDIRECT_SAMPLES, GAIN_CLIP, TRUNCATION * TRUNCATION, acc)
-        evaluations += 1
-        if progress is not None:
-            progress(evaluations, total)
+        tick()
         # the cost: the weighted mismatch over the window's pixels on the same surface
         a, ws = _aggregate(acc, wsum, z, support, radius, DISCONTINUITY)
         return np.where(cnt >= need, a / np.maximum(ws, 1e-30), np.inf).astype(np.float32), cnt
@@ -303,9 +338,16 @@ def recover_depth(outer: Dataset, inner: Dataset, *, z_range=None, min_confidenc
         curv = em + ep - 2 * e_best
         shift = np.where(np.isfinite(curv) & (curv > 0) & (pick == inner_pick), 0.5 * (em - ep) / curv, 0.0)
     zf = zb + np.clip(np.nan_to_num(shift), -0.5, 0.5) * step
-    eb = e_best
-
     fitted = measured & ~at_end & (nb_ >= MIN_SAMPLES)
+    return _Search(zf, e_best, nb_, confidence, measured, at_end, labels, np.where(fitted, zf, np.nan).astype(np.float32))
+
+
+def _decide(found: _Search, min_confidence, seconds, evaluations) -> DepthResult:
+    """The depth map from a search: its confident pixels, and the less sure ones their neighbours corroborate."""
+    zf, eb, nb_, confidence, measured, labels = (found.zf, found.eb, found.nb, found.confidence, found.measured,
+                                                 found.labels)
+    h, w = zf.shape
+    fitted = np.isfinite(found.fit)
     sure = fitted & (confidence >= min_confidence)
     # a less sure pixel (at least half the threshold) whose confident neighbours on its surface agree
     # with its own depth is kept: its minimum is corroborated, not borrowed
@@ -313,10 +355,9 @@ def recover_depth(outer: Dataset, inner: Dataset, *, z_range=None, min_confidenc
     agreed = np.zeros((h, w), np.bool_)
     _corroborated(zf.astype(np.float64), sure, maybe, labels, AGREE_RADIUS, AGREE, AGREE_COUNT, agreed)
     depth = np.where(sure | agreed, zf, np.nan).astype(np.float32)
-    fit = np.where(fitted, zf, np.nan).astype(np.float32)
     residual = np.where(measured, np.sqrt(np.maximum(eb, 0.0)), np.nan).astype(np.float32)
-    return DepthResult(depth, fit, confidence, residual, np.where(measured, nb_, 0).astype(np.int16),
-                       time.perf_counter() - t0, evaluations)
+    return DepthResult(depth, found.fit, confidence, residual, np.where(measured, nb_, 0).astype(np.int16),
+                       seconds, evaluations)
 
 
 def _luminances(ds: Dataset) -> np.ndarray:
@@ -369,18 +410,21 @@ def _observations(lum):
     return logobs, share, logfloor
 
 
-def _outer_stack(outer: Dataset, region, support, radius):
-    """The outer dataset as the search relights it: (N, H, W, 2), per outer light its luminance (NaN where
-    clipped), averaged as the inner images are (:func:`_denoised`), and, as a constant image, the mean
+def _outer_stack(outer: Dataset, region, support, radius, bounce=None):
+    """The outer dataset as the search relights it: (N, H, W, 2 or 3), per outer light its luminance (NaN
+    where clipped), averaged as the inner images are (:func:`_denoised`); as a constant image, the mean
     luminance of its pixels in ``region`` (the surroundings, outside OUTER's mask: the table and the wall
-    whose light reaches the object; 0 without one).  Float16 bits where the dataset's images are and the
-    values fit, else float32.
+    whose light reaches the object; 0 without one); and, given ``bounce`` (N, H, W), that image (the light
+    the visible surfaces send each pixel: :func:`_bounce`).  Float16 bits where the dataset's images are and
+    the values fit, else float32.
     """
     n = len(outer.positions)
     lum = _luminances(outer)
-    stack = np.empty((n, outer.height, outer.width, 2), np.float32)
+    stack = np.empty((n, outer.height, outer.width, 2 if bounce is None else 3), np.float32)
     for j in range(n):
         stack[j, :, :, 1] = _mean_in(lum[j], region)
+        if bounce is not None:
+            stack[j, :, :, 2] = bounce[j]
     _denoised(lum, support, radius)
     stack[..., 0] = lum
     del lum
@@ -388,6 +432,61 @@ def _outer_stack(outer: Dataset, region, support, radius):
     if getattr(outer.images, "dtype", None) == np.uint16 and (finite.size == 0 or np.abs(finite).max() <= 65504.0):
         stack = stack.astype(np.float16).view(np.uint16)
     return np.ascontiguousarray(stack)
+
+
+def _bounce(depth, outer: Dataset, inner: Dataset):
+    """Per light of each dataset and per pixel, the light one bounce off the visible surfaces sends to the
+    pixel's surface point: ``sum_Q L_Q cos(theta_P) cos(theta_Q) A_Q / |P - Q|^2``, over patches Q of about
+    ``BOUNCE_PATCHES`` square blocks of pixels, L_Q a patch's mean luminance (as if diffuse: the light it
+    sends P is the light it shows the camera), A_Q its area, normals from ``depth`` (H, W) (a first search,
+    filled), and no occlusion between P and Q.  A patch nearer P than ``BOUNCE_NEAR`` is left out (P's own
+    surface).  Returns (outer (N_o, H, W), inner (N_i, H, W)) float32.
+
+    Light from other surfaces is what keeps the method from its direct-light accuracy (docs/depth.md).  Where
+    a pixel has too few samples to fit it freely (``INDIRECT_SAMPLES``), this predicts its pattern over the
+    lights, and the pixel fits only its amount.
+    """
+    K = outer.K
+    h, w = depth.shape
+    p = backproject(cv2.GaussianBlur(depth.astype(np.float32), (0, 0), 1.0), K).astype(np.float64)
+    normal = np.cross(np.gradient(p, axis=1), np.gradient(p, axis=0))
+    normal /= np.maximum(np.linalg.norm(normal, axis=2, keepdims=True), 1e-12)
+    normal[(normal * p).sum(axis=2) > 0] *= -1  # towards the camera
+    b = max(1, int(round(math.sqrt(h * w / BOUNCE_PATCHES))))
+    hb, wb = h // b, w // b
+
+    def blocks(a):
+        return a[:hb * b, :wb * b].reshape(hb, b, wb, b, *a.shape[2:]).mean(axis=(1, 3))
+
+    q = blocks(p).reshape(-1, 3)
+    nq = blocks(normal).reshape(-1, 3)
+    nq /= np.maximum(np.linalg.norm(nq, axis=1, keepdims=True), 1e-12)
+    view = -q / np.linalg.norm(q, axis=1, keepdims=True)
+    area = (q[:, 2] / K[0, 0]) * (q[:, 2] / K[1, 1]) * b * b / np.maximum((nq * view).sum(axis=1), 0.2)
+
+    def patch_light(ds):
+        out = np.empty((len(ds.positions), hb * wb), np.float32)
+        for k in range(len(out)):
+            out[k] = blocks(np.nan_to_num(ds.image(k).mean(axis=2), nan=0.0, posinf=0.0)).reshape(-1)
+        return out
+
+    lo, li = patch_light(outer), patch_light(inner)
+    pf, nf = p.reshape(-1, 3), normal.reshape(-1, 3)
+    eo = np.empty((len(lo), h * w), np.float32)
+    ei = np.empty((len(li), h * w), np.float32)
+    rows = 2048
+    for a0 in range(0, h * w, rows):
+        a1 = min(a0 + rows, h * w)
+        d = q[None] - pf[a0:a1, None]
+        r2 = (d * d).sum(axis=2)
+        r = np.sqrt(r2)
+        cp = np.maximum((d * nf[a0:a1, None]).sum(axis=2), 0.0) / np.maximum(r, 1e-12)
+        cq = np.maximum(-(d * nq[None]).sum(axis=2), 0.0) / np.maximum(r, 1e-12)
+        wt = np.where(r > BOUNCE_NEAR, cp * cq * area[None] / np.maximum(r2, BOUNCE_NEAR ** 2), 0.0)
+        wt = np.nan_to_num(wt, nan=0.0, posinf=0.0).astype(np.float32)
+        eo[:, a0:a1] = lo @ wt.T
+        ei[:, a0:a1] = li @ wt.T
+    return eo.reshape(-1, h, w), ei.reshape(-1, h, w)
 
 
 def _mean_in(lum, region) -> float:
@@ -567,9 +666,9 @@ def _aggregate(acc, cnt, z, support, radius, gap):
 
 
 @jit
-def _residuals(pred, logobs, share, logfloor, flags, around, inside, r, wt, rb, wsum, cnt):
-    """One inner light's log mismatch ``r``, share ``wt`` (0: not compared; :func:`_observations`) and
-    surroundings term ``rb`` per pixel; adds the sample's weight (:func:`_weight_of`) to ``wsum`` and counts
+def _residuals(pred, logobs, share, logfloor, flags, around, bounced, inside, r, wt, rb, re, wsum, cnt):
+    """One inner light's log mismatch ``r``, share ``wt`` (0: not compared; :func:`_observations`),
+    surroundings term ``rb`` and one-bounce term ``re`` per pixel; adds the sample's weight (:func:`_weight_of`) to ``wsum`` and counts
     the sample.
 
     pred (H, W, 2) float32 the outer dataset's prediction (luminance, NaN from a clipped
@@ -577,7 +676,9 @@ def _residuals(pred, logobs, share, logfloor, flags, around, inside, r, wt, rb, 
     logfloor (H, W) float32; flags (H, W) uint8 (nonzero: the ray left the sampled region, was clamped or had
     no depth: not compared); around: the surroundings' luminance under this inner light; inside (H, W) bool:
     OUTER's mask.  ``rb`` is the predicted excess of light from the surroundings, ``(pred_1 - around) /
-    pred_0``, on the object (0 elsewhere: a pixel of the surroundings is part of their mean).
+    pred_0``, on the object (0 elsewhere: a pixel of the surroundings is part of their mean).  ``re`` is
+    ``(pred_2 - bounced) / pred_0``, the predicted excess of the light one bounce off the visible surfaces
+    (:func:`_bounce`; ``bounced`` (H, W) that light under this inner light), where ``pred`` has the channel.
     """
     h, w, _ = pred.shape
     for y in range(h):
@@ -585,6 +686,7 @@ def _residuals(pred, logobs, share, logfloor, flags, around, inside, r, wt, rb, 
             r[y, x] = 0.0
             wt[y, x] = 0.0
             rb[y, x] = 0.0
+            re[y, x] = 0.0
             q = share[y, x]
             if flags[y, x] != 0 or q == 0.0:
                 continue
@@ -599,6 +701,8 @@ def _residuals(pred, logobs, share, logfloor, flags, around, inside, r, wt, rb, 
             wt[y, x] = q
             if inside[y, x]:
                 rb[y, x] = (pred[y, x, 1] - around) / max(s, math.exp(fl))
+            if pred.shape[2] > 2:
+                re[y, x] = (pred[y, x, 2] - bounced[y, x]) / max(s, math.exp(fl))
             wsum[y, x] += _weight_of(q)
             cnt[y, x] += 1
 
@@ -610,7 +714,7 @@ def _weight_of(share):
 
 
 @jit(parallel=True)
-def _indirect_cost(r, wt, rb, pts, inner_pos, center, radius, s0, priors, min_samples, clip, cap, acc):
+def _indirect_cost(r, wt, rb, re, pts, inner_pos, center, radius, s0, priors, min_samples, clip, cap, acc):
     """Per pixel: fit the light from other surfaces to the samples' mismatches, and add the cost after it.
 
     The prediction scales all of the outer image's light by ``s_k = |P - L_s|^2 / |P - L_k|^2``, the light
@@ -623,15 +727,21 @@ def _indirect_cost(r, wt, rb, pts, inner_pos, center, radius, s0, priors, min_sa
     alike, less the inner's), relative to the sample, theta3 the share of it that reaches P.  The thetas
     come from weighted least squares on the mismatches clipped to ``clip``, each shrunk towards 0 by
     ``priors[i]`` x the samples' weight (:func:`_weight_of` of the share), which is also its cost; each
-    sample then costs ``min((r_k - x_k . theta)^2, cap)`` x its weight.  Below ``min_samples`` samples, the gain alone.  s_k
-    takes L_s on the outer light sphere (``center``, ``radius``); ``s0`` is its value at the centre.
+    sample then costs ``min((r_k - x_k . theta)^2, cap)`` x its weight.  s_k takes L_s on the outer light
+    sphere (``center``, ``radius``); ``s0`` is its value at the centre.
 
-    r, wt, rb (N, H, W) float32: log mismatches, shares (0: not compared) and surroundings terms; pts (H, W, 3)
-    float32; inner_pos (N, 3) float64; priors (4,) float64; acc (H, W) float32, added to.
+    Below ``min_samples`` samples the terms could explain away a wrong depth.  There the gain is fitted with
+    ``re_k`` (:func:`_residuals`), the excess the prediction makes of the light one bounce off the visible
+    surfaces, whose pattern over the lights the scene's own images give (:func:`_bounce`): ``r_k ~ theta0 +
+    theta4 re_k``, theta4 >= 0 (it is an amount of light; the gain alone where it would be less, or where
+    ``re`` is 0).
+
+    r, wt, rb, re (N, H, W) float32: log mismatches, shares (0: not compared), surroundings and one-bounce
+    terms; pts (H, W, 3) float32; inner_pos (N, 3) float64; priors (5,) float64; acc (H, W) float32, added to.
     """
     n, h, w = r.shape
     p = 4
-    theta = np.zeros((h, w, p))
+    theta = np.zeros((h, w, p + 1))
     fall = np.empty((n, h, w), np.float32)  # each sample's s_k / (s0 w_k), kept for its cost
     for y in nb.prange(h):
         a = np.empty((p, p))
@@ -640,6 +750,9 @@ def _indirect_cost(r, wt, rb, pts, inner_pos, center, radius, s0, priors, min_sa
         for x in range(w):
             a[:, :] = 0.0
             b[:] = 0.0
+            ee = 0.0  # the one-bounce term's sums: with itself, with the gain, with the mismatch
+            e0 = 0.0
+            eb = 0.0
             ns = 0
             for k in range(n):
                 sh = wt[k, y, x]
@@ -654,6 +767,10 @@ def _indirect_cost(r, wt, rb, pts, inner_pos, center, radius, s0, priors, min_sa
                     b[i] += q * f[i] * v
                     for j in range(i + 1):
                         a[i, j] += q * f[i] * f[j]
+                e = re[k, y, x]
+                ee += q * e * e
+                e0 += q * e
+                eb += q * e * v
             sw = a[0, 0]
             if sw <= 0.0:
                 continue
@@ -663,10 +780,18 @@ def _indirect_cost(r, wt, rb, pts, inner_pos, center, radius, s0, priors, min_sa
                     for j in range(i):
                         a[j, i] = a[i, j]
                 _solve_spd(a, b, theta[y, x])
-            else:  # too few samples to tell the light from other surfaces from depth: the gain alone
-                theta[y, x, 0] = b[0] / (sw * (1.0 + priors[0]))
+            else:  # too few samples for free terms: the gain, and the one bounce's amount (at least 0)
+                g = sw * (1.0 + priors[0])
+                theta[y, x, 0] = b[0] / g
+                if ee > 0.0:
+                    c = ee + priors[4] * sw
+                    det = g * c - e0 * e0
+                    amount = (g * eb - e0 * b[0]) / det if det > 0.0 else 0.0
+                    if amount > 0.0:
+                        theta[y, x, 0] = (c * b[0] - e0 * eb) / det
+                        theta[y, x, 4] = amount
             cost = 0.0
-            for i in range(p):
+            for i in range(p + 1):
                 cost += priors[i] * theta[y, x, i] * theta[y, x, i]
             acc[y, x] += sw * cost
     for y in nb.prange(h):  # each sample's truncated cost after the fit
@@ -675,7 +800,8 @@ def _indirect_cost(r, wt, rb, pts, inner_pos, center, radius, s0, priors, min_sa
                 sh = wt[k, y, x]
                 if sh > 0.0:
                     t = theta[y, x]
-                    d = r[k, y, x] - t[0] - t[1] * (1.0 / sh - 1.0) - t[2] * fall[k, y, x] - t[3] * rb[k, y, x]
+                    d = (r[k, y, x] - t[0] - t[1] * (1.0 / sh - 1.0) - t[2] * fall[k, y, x] - t[3] * rb[k, y, x]
+                         - t[4] * re[k, y, x])
                     acc[y, x] += _weight_of(sh) * min(d * d, cap)
 
 
