@@ -7,7 +7,7 @@ import shutil
 import numpy as np
 import pytest
 from conftest import SAMPLE, write_dataset_dir
-from tolerances import (DEPTH_ANALYTIC_COVERAGE, DEPTH_ANALYTIC_MEDIAN_MM, DEPTH_ANALYTIC_P95_MM,
+from tolerances import (BOUNCE_FORM_FACTOR, DEPTH_ANALYTIC_COVERAGE, DEPTH_ANALYTIC_MEDIAN_MM, DEPTH_ANALYTIC_P95_MM,
                         DEPTH_SAMPLE_COVERAGE, DEPTH_SAMPLE_MEDIAN_MM, DEPTH_SAMPLE_P95_MM,
                         DEPTH_SAMPLE_RELIT_RATIO)
 
@@ -214,6 +214,57 @@ def test_a_highlight_does_not_make_the_diffuse_samples_dark():
     assert np.isclose(share[20, 0, 0], 50.0 / diffuse[2], rtol=1e-5)  # the fit's regressors take the share
     w = np.array([_weight_of(float(q)) for q in share[:, 0, 0]])
     assert 0 < w[20] < w[:20].min()  # ... its weight is the inverse
+
+
+class _Images:
+    """What the one-bounce light reads of a dataset: its intrinsics, its lights (a count) and its images."""
+
+    def __init__(self, K, images):
+        self.K, self._images, self.positions = K, images, np.zeros((len(images), 3))
+
+    def image(self, k):
+        return self._images[k]
+
+
+def test_one_bounce_light_matches_the_form_factor_integral():
+    """A V-groove seen head on (faces z = 1.2 - 0.8 |x|, facing each other), the right face showing a
+    luminance ramp.  The light it sends a point of the left face is the integral of L cos cos / r^2 over
+    its visible part, here summed over 2.4 million samples of the exact plane.  The depth map's 4x4 pixel
+    patches (their mean position, a normal from the blurred depth, the projected area) give it within
+    BOUNCE_FORM_FACTOR (measured 1.7-2.6 % at the four points).  A face does not light itself: with the
+    light on the left face only, its own points get none but from the few patches across the fold."""
+    from vidcomp.shape import _bounce
+    w, h, f, slope, apex = 160, 120, 200.0, 0.8, 1.2
+    K = np.array([[f, 0, (w - 1) / 2], [0, f, (h - 1) / 2], [0, 0, 1.0]])
+    u, v = np.meshgrid(np.arange(w), np.arange(h))
+    rx, ry = (u - K[0, 2]) / f, (v - K[1, 2]) / f
+    z = apex / (1 + slope * np.abs(rx))
+    x, y = rx * z, ry * z
+
+    def ramp(x, y):
+        return np.where(x > 0, 1.0 + 2.0 * x + y, 0.0)
+
+    right = np.repeat(ramp(x, y)[..., None], 3, axis=2).astype(np.float32)
+    left = np.repeat((x < 0)[..., None], 3, axis=2).astype(np.float32)
+    ds = _Images(K, [right, left])
+    bounced, again = _bounce(z.astype(np.float32), ds, ds)
+    np.testing.assert_array_equal(bounced, again)  # both datasets alike
+
+    xs, ys = np.linspace(0, 0.6, 1201)[1:], np.linspace(-0.5, 0.5, 2001)
+    xb, yb = np.meshgrid(xs, ys)
+    zb = apex - slope * xb
+    ub, vb = f * xb / zb + K[0, 2], f * yb / zb + K[1, 2]
+    seen = (ub >= -0.5) & (ub < w - 0.5) & (vb >= -0.5) & (vb < h - 0.5)
+    da = (xs[1] - xs[0]) * (ys[1] - ys[0]) * np.hypot(slope, 1)
+    n_left, n_right = (np.array([s_ * slope, 0, -1.0]) / np.hypot(slope, 1) for s_ in (1, -1))
+    for py, px in [(60, 30), (60, 50), (30, 40), (90, 20)]:
+        d = np.stack([xb, yb, zb], -1) - np.array([x[py, px], y[py, px], z[py, px]])
+        r2 = (d ** 2).sum(-1)
+        cos_p = np.maximum(d @ n_left, 0) / np.sqrt(r2)
+        cos_q = np.maximum(-(d @ n_right), 0) / np.sqrt(r2)
+        exact = (ramp(xb, yb) * cos_p * cos_q / r2 * da * seen).sum()
+        assert abs(bounced[0, py, px] / exact - 1) <= BOUNCE_FORM_FACTOR, (py, px, bounced[0, py, px], exact)
+        assert bounced[1, py, px] <= 0.02 * bounced[0, py, px]
 
 
 def test_depth_says_why_pixels_are_empty(tmp_path, caplog):

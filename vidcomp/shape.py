@@ -36,9 +36,17 @@ The gain and the light from other surfaces
     factor, s0 that factor at the centre: an amount of such light in the
     outer images scaled by s_k, less what the inner light gives, relative
     to the sample), each theta shrunk towards 0 by a prior that is also
-    its cost (``GAIN_PRIOR``, ``INDIRECT_PRIOR``; the two brightness terms
-    only where a pixel has ``INDIRECT_SAMPLES``).  The depth rests on how
-    the mismatch varies from light to light beyond that.
+    its cost (``GAIN_PRIOR``, ``INDIRECT_PRIOR``), and by ``theta3 rb_k``,
+    the excess the prediction makes of the light the surroundings (the
+    pixels outside the mask) show, relit alike (``SURROUNDINGS_PRIOR``).
+    Those terms need ``INDIRECT_SAMPLES`` samples: with fewer they could
+    explain away a wrong depth.  There the gain is fitted with one term
+    whose pattern over the lights the data give: the light one bounce off
+    the visible surfaces (``_bounce``: each patch of the image, as if
+    diffuse, sends P the light it shows the camera, by the form factor
+    from a first search's surface), of which P reflects an amount
+    ``theta4 >= 0``.  The depth rests on how the mismatch varies from
+    light to light beyond that.
 The search
     The depth signal is weak (the log ratio moves by about 1 % per
     centimetre), so the costs are summed over a ``WINDOW`` x ``WINDOW``
@@ -49,7 +57,9 @@ The search
     spacing apart within one spacing of a median-smoothed surface through
     the best so far (so that a window's candidates lie on one local
     surface), the spacing quartered each round, and a parabola through the
-    finest round's best three.
+    finest round's best three.  The search runs twice: first without the
+    one-bounce term and with ``SURFACE_LEVELS`` rounds, for the surface
+    that term is computed on, then with it.
 What is left empty
     A pixel is NaN when the data cannot constrain it: fewer than
     ``MIN_SAMPLES`` samples, a best depth at an end of the searched range
@@ -102,9 +112,10 @@ GAIN_PRIOR = 0.25      # each pixel's prediction may be scaled by a gain g; log 
 INDIRECT_PRIOR = 1.0   # ... and carry light from other surfaces (_indirect_cost), its terms costing this,
 INDIRECT_SAMPLES = 24  # ... fitted where a pixel has at least this many samples (else the gain alone)
 SURROUNDINGS_PRIOR = 0.001  # ... and the light the surroundings (OUTER's mask outside) reach P with costs this
-BOUNCE_PRIOR = 0.001   # ... and, where the gain alone is fitted, the light one bounce off the visible surfaces costs this
-BOUNCE_PATCHES = 1200  # ... those surfaces as about this many patches (square blocks of pixels)
-BOUNCE_NEAR = 0.01     # ... a patch nearer P than this (metres) is P's own surface: left out
+BOUNCE_PRIOR = 0.001   # ... with fewer, the light one bounce off the visible surfaces (_bounce) costs this,
+BOUNCE_PATCHES = 1200  # ... those surfaces taken as about this many patches (square blocks of pixels),
+BOUNCE_NEAR = 0.01     # ... less those nearer P than this (metres: P's own surface),
+SURFACE_LEVELS = 1     # ... on the surface of a first search with this many refinement rounds
 GAIN_CLIP = 0.3        # ... all estimated from log mismatches clipped to this
 PEAK_RANK = 4          # a pixel's reference level is its this-th brightest sample (a glossy highlight is a few)
 MIN_SAMPLES = 8        # fewer comparable samples than this: the pixel is left empty
@@ -202,7 +213,8 @@ def recover_depth(outer: Dataset, inner: Dataset, *, z_range=None, min_confidenc
     """
     t0 = time.perf_counter()
     check_pair(outer, inner)
-    total = 2 * (coarse + levels * (REFINE + 1))
+    first_levels = min(levels, SURFACE_LEVELS)
+    total = 2 * coarse + (levels + first_levels) * (REFINE + 1)
     done = [0]
 
     def tick():
@@ -212,36 +224,34 @@ def recover_depth(outer: Dataset, inner: Dataset, *, z_range=None, min_confidenc
 
     # a first search, with the gain alone where a pixel has few samples; then, from its surface, the light
     # the visible surfaces send to each pixel (_bounce), and the search again with it
-    args = (outer, inner, z_range, coarse, levels, window, tick)
-    first = _search(*args, None)
+    first = _search(outer, inner, z_range, coarse, first_levels, window, tick, None)
     surface = fill_depth(first.fit, np.ones(first.fit.shape, np.bool_))
-    found = _search(*args, _bounce(surface, outer, inner))
+    found = _search(outer, inner, z_range, coarse, levels, window, tick, list(_bounce(surface, outer, inner)))
     return _decide(found, min_confidence, time.perf_counter() - t0, done[0])
 
 
 @dataclass
 class _Search:
-    """What one search leaves for the decision (:func:`_decide`): per pixel the refined depth, its cost,
-    its sample count, its confidence, and whether it was measured, fitted at a range end, and its labels."""
-    zf: np.ndarray
-    eb: np.ndarray
-    nb: np.ndarray
+    """What one search leaves for the decision (:func:`_decide`), per pixel."""
+    zf: np.ndarray          # the refined depth
+    eb: np.ndarray          # its cost
+    nb: np.ndarray          # its comparable samples
     confidence: np.ndarray
-    measured: np.ndarray
-    at_end: np.ndarray
-    labels: np.ndarray
-    fit: np.ndarray  # the refined depth where fitted (not at a range end, enough samples), else NaN
+    measured: np.ndarray    # a finite cost at the coarse best
+    labels: np.ndarray      # the side of OUTER's mask
+    fit: np.ndarray         # zf where fitted (measured, not at a range end, enough samples), else NaN
 
 
 def _search(outer, inner, z_range, coarse, levels, window, tick, bounce):
-    """The coarse-to-fine search (:func:`recover_depth`); ``bounce`` is :func:`_bounce`'s pair of stacks,
-    or None (the gain alone where a pixel has too few samples for the light from other surfaces)."""
+    """The coarse-to-fine search (:func:`recover_depth`); ``bounce`` is a list of :func:`_bounce`'s two
+    stacks (the outer one is taken from it into the relit stack, and released), or None (the gain alone where
+    a pixel has too few samples for the light from other surfaces)."""
     h, w = outer.height, outer.width
     geo = outer.triangulation.geometry
     channels = 2 if bounce is None else 3
     lights = [light_set(outer.triangulation, [PointLight(p, np.ones(1))], channels) for p in inner.positions]
     lum = _luminances(inner)
-    bounced = bounce[1] if bounce is not None else np.zeros((len(lum), 1, 1), np.float32)
+    bounced = bounce[1] if bounce is not None else np.zeros((len(lum), 1, 1), np.float32)  # inner
 
     z0, z1 = _search_range(outer.K, inner.center, inner.radius, h, w, z_range)
     span = z1 - z0
@@ -259,7 +269,7 @@ def _search(outer, inner, z_range, coarse, levels, window, tick, bounce):
     _denoised(lum, near, DENOISE_RADIUS)
     logobs, share, logfloor = _observations(lum)
     del lum
-    stack = _outer_stack(outer, region, near, DENOISE_RADIUS, None if bounce is None else bounce[0])
+    stack = _outer_stack(outer, region, near, DENOISE_RADIUS, None if bounce is None else bounce.pop(0))
 
     inner_pos = np.ascontiguousarray(inner.positions, np.float64)
     outer_c = np.ascontiguousarray(outer.center, np.float64)
@@ -339,7 +349,7 @@ def _search(outer, inner, z_range, coarse, levels, window, tick, bounce):
         shift = np.where(np.isfinite(curv) & (curv > 0) & (pick == inner_pick), 0.5 * (em - ep) / curv, 0.0)
     zf = zb + np.clip(np.nan_to_num(shift), -0.5, 0.5) * step
     fitted = measured & ~at_end & (nb_ >= MIN_SAMPLES)
-    return _Search(zf, e_best, nb_, confidence, measured, at_end, labels, np.where(fitted, zf, np.nan).astype(np.float32))
+    return _Search(zf, e_best, nb_, confidence, measured, labels, np.where(fitted, zf, np.nan).astype(np.float32))
 
 
 def _decide(found: _Search, min_confidence, seconds, evaluations) -> DepthResult:
@@ -471,22 +481,40 @@ def _bounce(depth, outer: Dataset, inner: Dataset):
         return out
 
     lo, li = patch_light(outer), patch_light(inner)
-    pf, nf = p.reshape(-1, 3), normal.reshape(-1, 3)
+    pf = np.ascontiguousarray(p.reshape(-1, 3), np.float32)
+    nf = np.ascontiguousarray(normal.reshape(-1, 3), np.float32)
+    q, nq, area = (np.ascontiguousarray(a, np.float32) for a in (q, nq, area))
     eo = np.empty((len(lo), h * w), np.float32)
     ei = np.empty((len(li), h * w), np.float32)
-    rows = 2048
+    rows = 4096
+    wt = np.empty((rows, len(q)), np.float32)
     for a0 in range(0, h * w, rows):
         a1 = min(a0 + rows, h * w)
-        d = q[None] - pf[a0:a1, None]
-        r2 = (d * d).sum(axis=2)
-        r = np.sqrt(r2)
-        cp = np.maximum((d * nf[a0:a1, None]).sum(axis=2), 0.0) / np.maximum(r, 1e-12)
-        cq = np.maximum(-(d * nq[None]).sum(axis=2), 0.0) / np.maximum(r, 1e-12)
-        wt = np.where(r > BOUNCE_NEAR, cp * cq * area[None] / np.maximum(r2, BOUNCE_NEAR ** 2), 0.0)
-        wt = np.nan_to_num(wt, nan=0.0, posinf=0.0).astype(np.float32)
-        eo[:, a0:a1] = lo @ wt.T
-        ei[:, a0:a1] = li @ wt.T
+        _form_factors(pf[a0:a1], nf[a0:a1], q, nq, area, BOUNCE_NEAR, wt[:a1 - a0])
+        eo[:, a0:a1] = lo @ wt[:a1 - a0].T
+        ei[:, a0:a1] = li @ wt[:a1 - a0].T
     return eo.reshape(-1, h, w), ei.reshape(-1, h, w)
+
+
+@jit(parallel=True)
+def _form_factors(p, n, q, nq, area, near, out):
+    """``out[i, j] = cos(theta_i) cos(theta_j) area_j / |p_i - q_j|^2`` (0 facing away, nearer than ``near``
+    or not finite): how much of patch j's luminance reaches point i (normal ``n[i]``)."""
+    for i in nb.prange(len(p)):
+        px, py, pz = p[i, 0], p[i, 1], p[i, 2]
+        nx, ny, nz = n[i, 0], n[i, 1], n[i, 2]
+        for j in range(len(q)):
+            dx, dy, dz = q[j, 0] - px, q[j, 1] - py, q[j, 2] - pz
+            r2 = dx * dx + dy * dy + dz * dz
+            v = 0.0
+            if r2 > near * near:
+                cp = dx * nx + dy * ny + dz * nz
+                cq = -(dx * nq[j, 0] + dy * nq[j, 1] + dz * nq[j, 2])
+                if cp > 0.0 and cq > 0.0:
+                    v = cp * cq * area[j] / (r2 * r2)
+                    if not math.isfinite(v):
+                        v = 0.0
+            out[i, j] = v
 
 
 def _mean_in(lum, region) -> float:
@@ -668,18 +696,20 @@ def _aggregate(acc, cnt, z, support, radius, gap):
 @jit
 def _residuals(pred, logobs, share, logfloor, flags, around, bounced, inside, r, wt, rb, re, wsum, cnt):
     """One inner light's log mismatch ``r``, share ``wt`` (0: not compared; :func:`_observations`),
-    surroundings term ``rb`` and one-bounce term ``re`` per pixel; adds the sample's weight (:func:`_weight_of`) to ``wsum`` and counts
-    the sample.
+    surroundings term ``rb`` and one-bounce term ``re`` per pixel; adds the sample's weight
+    (:func:`_weight_of`) to ``wsum`` and counts the sample.
 
-    pred (H, W, 2) float32 the outer dataset's prediction (luminance, NaN from a clipped
-    sample; the surroundings' luminance: :func:`_outer_stack`); logobs (H, W) float32; share (H, W) float32 (0: not compared);
-    logfloor (H, W) float32; flags (H, W) uint8 (nonzero: the ray left the sampled region, was clamped or had
-    no depth: not compared); around: the surroundings' luminance under this inner light; inside (H, W) bool:
-    OUTER's mask.  ``rb`` is the predicted excess of light from the surroundings, ``(pred_1 - around) /
-    pred_0``, on the object (0 elsewhere: a pixel of the surroundings is part of their mean).  ``re`` is
-    ``(pred_2 - bounced) / pred_0``, the predicted excess of the light one bounce off the visible surfaces
-    (:func:`_bounce`; ``bounced`` (H, W) that light under this inner light), where ``pred`` has the channel.
+    pred (H, W, 2 or 3) float32: the outer dataset's prediction (luminance, NaN from a clipped sample;
+    the surroundings' luminance; the one-bounce light: :func:`_outer_stack`); logobs (H, W) float32;
+    share (H, W) float32 (0: not compared); logfloor (H, W) float32; flags (H, W) uint8 (nonzero: the
+    ray left the sampled region, was clamped or had no depth: not compared); around: the surroundings'
+    luminance under this inner light; inside (H, W) bool: OUTER's mask.  ``rb`` is the predicted excess
+    of light from the surroundings, ``(pred_1 - around) / pred_0``, on the object (0 elsewhere: a pixel
+    of the surroundings is part of their mean).  ``re`` is ``(pred_2 - bounced) / pred_0``, the
+    predicted excess of the light one bounce off the visible surfaces (:func:`_bounce`; ``bounced``
+    (H, W) that light under this inner light), where ``pred`` has the channel (else 0).
     """
+
     h, w, _ = pred.shape
     for y in range(h):
         for x in range(w):
