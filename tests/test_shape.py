@@ -53,7 +53,7 @@ def test_analytic_sphere_before_a_wall(brdf):
     assert np.percentile(err[on & found], 95) <= DEPTH_ANALYTIC_P95_MM
     # the wall: where its point is inside the searched range it is found as well as the sphere; where it
     # is not, a pixel is left empty, but for a few just past the range's end, found short and unsure
-    # (measured: 9 of 19,200 pixels, confidence 0.49 at most)
+    # (measured: none of 19,200 pixels; 9, at confidence 0.49 at most, without the facets' spread weights)
     wall = ~on & found & _in_range(scene, truth)
     assert wall.any() and np.percentile(err[wall], 95) <= DEPTH_ANALYTIC_P95_MM
     guessed = found & ~_in_range(scene, truth)
@@ -265,6 +265,28 @@ def test_one_bounce_light_matches_the_form_factor_integral():
         exact = (ramp(xb, yb) * cos_p * cos_q / r2 * da * seen).sum()
         assert abs(bounced[0, py, px] / exact - 1) <= BOUNCE_FORM_FACTOR, (py, px, bounced[0, py, px], exact)
         assert bounced[1, py, px] <= 0.02 * bounced[0, py, px]
+
+
+def test_a_facet_across_a_shadow_edge_weighs_less():
+    """A sample interpolated from three outer images that agree keeps its weight; one whose facet has a
+    shadowed corner (corners 1, 1, 0 at equal weights: std / mean = 0.71) weighs 1 / (1 + 0.5 / 0.2^2)."""
+    from vidcomp.shape import SPREAD, _residuals
+    f = np.float32
+    corners = {"agree": [1.0, 1.0, 1.0], "shadow edge": [1.0, 1.0, 0.0]}
+    got = {}
+    for name, c in corners.items():
+        c = np.array(c) * 0.8
+        pred = np.zeros((1, 1, 5), f)
+        pred[0, 0, :4] = c.mean(), 0.0, 1.0, (c ** 2).mean() / 0.8 ** 2  # luminance, -, ones, squares / scale^2
+        out = [np.zeros((1, 1), f) for _ in range(5)]
+        wsum, cnt = np.zeros((1, 1), f), np.zeros((1, 1), np.int16)
+        _residuals(pred, np.log(np.full((1, 1), c.mean(), f)), np.ones((1, 1), f), np.full((1, 1), -10, f),
+                   np.zeros((1, 1), np.uint8), 0.0, np.zeros((1, 1), f), np.ones((1, 1), np.bool_), SPREAD, 0.8,
+                   *out, wsum, cnt)
+        got[name] = (float(out[4][0, 0]), float(wsum[0, 0]), int(cnt[0, 0]))
+    assert got["agree"] == (1.0, 1.0, 1)
+    expect = 1 / (1 + 0.5 / SPREAD ** 2)
+    assert np.isclose(got["shadow edge"][0], expect, rtol=1e-5) and np.isclose(got["shadow edge"][1], expect, rtol=1e-5)
 
 
 def test_depth_says_why_pixels_are_empty(tmp_path, caplog):

@@ -24,8 +24,13 @@ The comparison
     triangles interpolate badly, or one the pixel's footprint averages
     differently under a nearer light, costs no more than a small
     mismatch), weighted by its share of the reference level (the inverse
-    of that share above it: a highlight counts less).  Rays that
-    leave the outer surface's sampled region are not compared.
+    of that share above it: a highlight counts less), and by
+    ``1 / (1 + (c / SPREAD)^2)``, c the spread of the three outer images
+    it is interpolated from (their weighted standard deviation over their
+    mean): a facet across the edge of a shadow or a highlight interpolates
+    a step as a ramp, and how many samples fall in such facets changes
+    with the candidate depth.  Rays that leave the outer surface's sampled
+    region are not compared.
 The gain and the light from other surfaces
     Light from other surfaces does not follow the inverse square (a
     nearer light lights the surroundings relatively less), so the
@@ -84,6 +89,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from dataclasses import dataclass
 
 import cv2
@@ -116,6 +122,7 @@ BOUNCE_PRIOR = 0.001   # ... with fewer, the light one bounce off the visible su
 BOUNCE_PATCHES = 1200  # ... those surfaces taken as about this many patches (square blocks of pixels),
 BOUNCE_NEAR = 0.01     # ... less those nearer P than this (metres: P's own surface),
 SURFACE_LEVELS = 1     # ... on the surface of a first search with this many refinement rounds
+SPREAD = 0.2           # a sample whose outer facet's corners spread by c (their std / mean) weighs 1 / (1 + (c / this)^2)
 GAIN_CLIP = 0.3        # ... all estimated from log mismatches clipped to this
 PEAK_RANK = 4          # a pixel's reference level is its this-th brightest sample (a glossy highlight is a few)
 MIN_SAMPLES = 8        # fewer comparable samples than this: the pixel is left empty
@@ -248,7 +255,7 @@ def _search(outer, inner, z_range, coarse, levels, window, tick, bounce):
     a pixel has too few samples for the light from other surfaces)."""
     h, w = outer.height, outer.width
     geo = outer.triangulation.geometry
-    channels = 2 if bounce is None else 3
+    channels = 4 if bounce is None else 5
     lights = [light_set(outer.triangulation, [PointLight(p, np.ones(1))], channels) for p in inner.positions]
     lum = _luminances(inner)
     bounced = bounce[1] if bounce is not None else np.zeros((len(lum), 1, 1), np.float32)  # inner
@@ -269,7 +276,7 @@ def _search(outer, inner, z_range, coarse, levels, window, tick, bounce):
     _denoised(lum, near, DENOISE_RADIUS)
     logobs, share, logfloor = _observations(lum)
     del lum
-    stack = _outer_stack(outer, region, near, DENOISE_RADIUS, None if bounce is None else bounce.pop(0))
+    stack, scale = _outer_stack(outer, region, near, DENOISE_RADIUS, None if bounce is None else bounce.pop(0))
 
     inner_pos = np.ascontiguousarray(inner.positions, np.float64)
     outer_c = np.ascontiguousarray(outer.center, np.float64)
@@ -279,6 +286,7 @@ def _search(outer, inner, z_range, coarse, levels, window, tick, bounce):
     res_s = np.empty((len(lights), h, w), np.float32)  # surroundings term and its one-bounce term
     res_b = np.empty((len(lights), h, w), np.float32)  # (_indirect_cost)
     res_e = np.zeros((len(lights), h, w), np.float32)
+    res_m = np.ones((len(lights), h, w), np.float32)
 
     def evaluate(z):
         pts = backproject(z.astype(np.float32), outer.K)
@@ -288,11 +296,11 @@ def _search(outer, inner, z_range, coarse, levels, window, tick, bounce):
         cnt = np.zeros((h, w), np.int16)
         for k, ls in enumerate(lights):
             pred, flags = depth_relight(stack, pts, geo, ls, planar=planar)
-            _residuals(pred, logobs[k], share[k], logfloor, flags, around[k], bounced[k], inside, res_r[k],
-                       res_s[k], res_b[k], res_e[k], wsum, cnt)
+            _residuals(pred, logobs[k], share[k], logfloor, flags, around[k], bounced[k], inside, SPREAD, scale,
+                       res_r[k], res_s[k], res_b[k], res_e[k], res_m[k], wsum, cnt)
         # the light from other surfaces, fitted per pixel (_indirect_cost); then each sample's truncated
         # squared mismatch after it
-        _indirect_cost(res_r, res_s, res_b, res_e, pts, inner_pos, outer_c, float(outer.radius), s0, priors,
+        _indirect_cost(res_r, res_s, res_b, res_e, res_m, pts, inner_pos, outer_c, float(outer.radius), s0, priors,
                        INDIRECT_SAMPLES, GAIN_CLIP, TRUNCATION * TRUNCATION, acc)
         tick()
         # the cost: the weighted mismatch over the window's pixels on the same surface
@@ -421,32 +429,39 @@ def _observations(lum):
 
 
 def _outer_stack(outer: Dataset, region, support, radius, bounce=None):
-    """The outer dataset as the search relights it: (N, H, W, 2 or 3), per outer light its luminance (NaN
-    where clipped), averaged as the inner images are (:func:`_denoised`); as a constant image, the mean
-    luminance of its pixels in ``region`` (the surroundings, outside OUTER's mask: the table and the wall
-    whose light reaches the object; 0 without one); and, given ``bounce`` (N, H, W), that image (the light
+    """The outer dataset as the search relights it, and the scale of its channel 3.
+
+    (N, H, W, 4 or 5): per outer light (0) its luminance (NaN where clipped), averaged as the inner images
+    are (:func:`_denoised`); (1) as a constant image, the mean luminance of its pixels in ``region`` (the
+    surroundings, outside OUTER's mask: the table and the wall whose light reaches the object; 0 without
+    one); (2) ones and (3) the squared luminance over the scale's square, so that a relight gives the facet
+    corners' weighted spread (:func:`_residuals`); and (4), given ``bounce`` (N, H, W), that image (the light
     the visible surfaces send each pixel: :func:`_bounce`).  Float16 bits where the dataset's images are and
     the values fit, else float32.
     """
     n = len(outer.positions)
     lum = _luminances(outer)
-    stack = np.empty((n, outer.height, outer.width, 2 if bounce is None else 3), np.float32)
+    stack = np.empty((n, outer.height, outer.width, 4 if bounce is None else 5), np.float32)
     for j in range(n):
         stack[j, :, :, 1] = _mean_in(lum[j], region)
         if bounce is not None:
-            stack[j, :, :, 2] = bounce[j]
+            stack[j, :, :, 4] = bounce[j]
     _denoised(lum, support, radius)
     stack[..., 0] = lum
+    scale = float(np.nanmax(lum)) if np.isfinite(lum).any() else 1.0
+    scale = scale if scale > 0 else 1.0
+    stack[..., 2] = 1.0
+    stack[..., 3] = (lum / scale) ** 2
     del lum
-    finite = stack[np.isfinite(stack)]
-    if getattr(outer.images, "dtype", None) == np.uint16 and (finite.size == 0 or np.abs(finite).max() <= 65504.0):
+    if getattr(outer.images, "dtype", None) == np.uint16 and _fits_half(stack):
         stack = stack.astype(np.float16).view(np.uint16)
-    return np.ascontiguousarray(stack)
+    return np.ascontiguousarray(stack), scale
 
 
 def _bounce(depth, outer: Dataset, inner: Dataset):
     """Per light of each dataset and per pixel, the light one bounce off the visible surfaces sends to the
-    pixel's surface point: ``sum_Q L_Q cos(theta_P) cos(theta_Q) A_Q / |P - Q|^2``, over patches Q of about
+    pixel's surface point: ``sum_Q L_Q cos(theta_P) cos(theta_Q) A_Q / |P - Q|^2`` (a disk's form factor near:
+    :func:`_form_factors`), over patches Q of about
     ``BOUNCE_PATCHES`` square blocks of pixels, L_Q a patch's mean luminance (as if diffuse: the light it
     sends P is the light it shows the camera), A_Q its area, normals from ``depth`` (H, W) (a first search,
     filled), and no occlusion between P and Q.  A patch nearer P than ``BOUNCE_NEAR`` is left out (P's own
@@ -458,6 +473,8 @@ def _bounce(depth, outer: Dataset, inner: Dataset):
     """
     K = outer.K
     h, w = depth.shape
+    if min(h, w) < 2:  # no surface to take normals of
+        return (np.zeros((len(outer.positions), h, w), np.float32), np.zeros((len(inner.positions), h, w), np.float32))
     p = backproject(cv2.GaussianBlur(depth.astype(np.float32), (0, 0), 1.0), K).astype(np.float64)
     normal = np.cross(np.gradient(p, axis=1), np.gradient(p, axis=0))
     normal /= np.maximum(np.linalg.norm(normal, axis=2, keepdims=True), 1e-12)
@@ -472,7 +489,9 @@ def _bounce(depth, outer: Dataset, inner: Dataset):
     nq = blocks(normal).reshape(-1, 3)
     nq /= np.maximum(np.linalg.norm(nq, axis=1, keepdims=True), 1e-12)
     view = -q / np.linalg.norm(q, axis=1, keepdims=True)
-    area = (q[:, 2] / K[0, 0]) * (q[:, 2] / K[1, 1]) * b * b / np.maximum((nq * view).sum(axis=1), 0.2)
+    # a pixel's solid angle is cos^3(a) / (fx fy) (a: its ray's angle off the axis), at distance z / cos(a)
+    area = ((q[:, 2] / K[0, 0]) * (q[:, 2] / K[1, 1]) * b * b * -view[:, 2]
+            / np.maximum((nq * view).sum(axis=1), 0.2))
 
     def patch_light(ds):
         out = np.empty((len(ds.positions), hb * wb), np.float32)
@@ -498,8 +517,10 @@ def _bounce(depth, outer: Dataset, inner: Dataset):
 
 @jit(parallel=True)
 def _form_factors(p, n, q, nq, area, near, out):
-    """``out[i, j] = cos(theta_i) cos(theta_j) area_j / |p_i - q_j|^2`` (0 facing away, nearer than ``near``
-    or not finite): how much of patch j's luminance reaches point i (normal ``n[i]``)."""
+    """``out[i, j] = cos(theta_i) cos(theta_j) area_j / (|p_i - q_j|^2 + area_j / pi)`` (0 facing away,
+    nearer than ``near`` or not finite): how much of patch j's luminance reaches point i (normal ``n[i]``).
+    The ``area_j / pi`` makes it a facing disk's exact form factor (x pi) near, where a point's would exceed
+    a hemisphere's."""
     for i in nb.prange(len(p)):
         px, py, pz = p[i, 0], p[i, 1], p[i, 2]
         nx, ny, nz = n[i, 0], n[i, 1], n[i, 2]
@@ -511,10 +532,22 @@ def _form_factors(p, n, q, nq, area, near, out):
                 cp = dx * nx + dy * ny + dz * nz
                 cq = -(dx * nq[j, 0] + dy * nq[j, 1] + dz * nq[j, 2])
                 if cp > 0.0 and cq > 0.0:
-                    v = cp * cq * area[j] / (r2 * r2)
+                    v = cp * cq * area[j] / (r2 * (r2 + area[j] / math.pi))  # a disk's, near
                     if not math.isfinite(v):
                         v = 0.0
             out[i, j] = v
+
+
+def _fits_half(stack) -> bool:
+    """Whether every finite value of ``stack`` (..., C) fits float16, checked a channel at a time (no copy of
+    the whole stack)."""
+    with np.errstate(invalid="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # an all-NaN channel
+        for c in range(stack.shape[-1]):
+            top = np.nanmax(np.abs(stack[..., c]))
+            if np.isfinite(top) and top > 65504.0:
+                return False
+    return True
 
 
 def _mean_in(lum, region) -> float:
@@ -694,20 +727,23 @@ def _aggregate(acc, cnt, z, support, radius, gap):
 
 
 @jit
-def _residuals(pred, logobs, share, logfloor, flags, around, bounced, inside, r, wt, rb, re, wsum, cnt):
+def _residuals(pred, logobs, share, logfloor, flags, around, bounced, inside, spread, scale, r, wt, rb, re, mt,
+               wsum, cnt):
     """One inner light's log mismatch ``r``, share ``wt`` (0: not compared; :func:`_observations`),
-    surroundings term ``rb`` and one-bounce term ``re`` per pixel; adds the sample's weight
-    (:func:`_weight_of`) to ``wsum`` and counts the sample.
+    surroundings term ``rb``, one-bounce term ``re`` and spread weight ``mt`` per pixel; adds the sample's
+    weight (:func:`_weight_of` x ``mt``) to ``wsum`` and counts the sample.
 
-    pred (H, W, 2 or 3) float32: the outer dataset's prediction (luminance, NaN from a clipped sample;
-    the surroundings' luminance; the one-bounce light: :func:`_outer_stack`); logobs (H, W) float32;
+    pred (H, W, 4 or 5) float32: the outer dataset's prediction (its channels: :func:`_outer_stack`;
+    luminance NaN from a clipped sample); logobs (H, W) float32;
     share (H, W) float32 (0: not compared); logfloor (H, W) float32; flags (H, W) uint8 (nonzero: the
     ray left the sampled region, was clamped or had no depth: not compared); around: the surroundings'
     luminance under this inner light; inside (H, W) bool: OUTER's mask.  ``rb`` is the predicted excess
     of light from the surroundings, ``(pred_1 - around) / pred_0``, on the object (0 elsewhere: a pixel
     of the surroundings is part of their mean).  ``re`` is ``(pred_2 - bounced) / pred_0``, the
     predicted excess of the light one bounce off the visible surfaces (:func:`_bounce`; ``bounced``
-    (H, W) that light under this inner light), where ``pred`` has the channel (else 0).
+    (H, W) that light under this inner light), where ``pred`` has the channel (else 0).  ``mt`` is the
+    sample's weight for its facet's spread, ``1 / (1 + (c / spread)^2)``: c the corners' weighted standard
+    deviation over their mean, from the ones (2) and squared luminance (3, over ``scale^2``) channels.
     """
 
     h, w, _ = pred.shape
@@ -717,23 +753,31 @@ def _residuals(pred, logobs, share, logfloor, flags, around, bounced, inside, r,
             wt[y, x] = 0.0
             rb[y, x] = 0.0
             re[y, x] = 0.0
+            mt[y, x] = 1.0
             q = share[y, x]
             if flags[y, x] != 0 or q == 0.0:
                 continue
             s = pred[y, x, 0]
             if s != s:
                 continue  # a clipped corner: not compared
+            m = 1.0
+            one = pred[y, x, 2]
+            if one > 0.0 and s > 0.0 and spread > 0.0:
+                mean = s / one
+                var = pred[y, x, 3] * scale * scale / one - mean * mean
+                m = 1.0 / (1.0 + max(var, 0.0) / (mean * mean * spread * spread))
             fl = logfloor[y, x]
             lp = math.log(s) if s > 0.0 else fl
             if lp < fl:
                 lp = fl
             r[y, x] = lp - logobs[y, x]
             wt[y, x] = q
+            mt[y, x] = m
             if inside[y, x]:
                 rb[y, x] = (pred[y, x, 1] - around) / max(s, math.exp(fl))
-            if pred.shape[2] > 2:
-                re[y, x] = (pred[y, x, 2] - bounced[y, x]) / max(s, math.exp(fl))
-            wsum[y, x] += _weight_of(q)
+            if pred.shape[2] > 4:
+                re[y, x] = (pred[y, x, 4] - bounced[y, x]) / max(s, math.exp(fl))
+            wsum[y, x] += _weight_of(q) * m
             cnt[y, x] += 1
 
 
@@ -744,7 +788,7 @@ def _weight_of(share):
 
 
 @jit(parallel=True)
-def _indirect_cost(r, wt, rb, re, pts, inner_pos, center, radius, s0, priors, min_samples, clip, cap, acc):
+def _indirect_cost(r, wt, rb, re, mt, pts, inner_pos, center, radius, s0, priors, min_samples, clip, cap, acc):
     """Per pixel: fit the light from other surfaces to the samples' mismatches, and add the cost after it.
 
     The prediction scales all of the outer image's light by ``s_k = |P - L_s|^2 / |P - L_k|^2``, the light
@@ -756,7 +800,8 @@ def _indirect_cost(r, wt, rb, re, pts, inner_pos, center, radius, s0, priors, mi
     excess the prediction makes of the light the surroundings themselves show (the outer dataset's, relit
     alike, less the inner's), relative to the sample, theta3 the share of it that reaches P.  The thetas
     come from weighted least squares on the mismatches clipped to ``clip``, each shrunk towards 0 by
-    ``priors[i]`` x the samples' weight (:func:`_weight_of` of the share), which is also its cost; each
+    ``priors[i]`` x the samples' weight (:func:`_weight_of` of the share, x the spread weight ``mt``), which
+    is also its cost; each
     sample then costs ``min((r_k - x_k . theta)^2, cap)`` x its weight.  s_k takes L_s on the outer light
     sphere (``center``, ``radius``); ``s0`` is its value at the centre.
 
@@ -766,8 +811,8 @@ def _indirect_cost(r, wt, rb, re, pts, inner_pos, center, radius, s0, priors, mi
     theta4 re_k``, theta4 >= 0 (it is an amount of light; the gain alone where it would be less, or where
     ``re`` is 0).
 
-    r, wt, rb, re (N, H, W) float32: log mismatches, shares (0: not compared), surroundings and one-bounce
-    terms; pts (H, W, 3) float32; inner_pos (N, 3) float64; priors (5,) float64; acc (H, W) float32, added to.
+    r, wt, rb, re, mt (N, H, W) float32: log mismatches, shares (0: not compared), surroundings and one-bounce
+    terms, spread weights; pts (H, W, 3) float32; inner_pos (N, 3) float64; priors (5,) float64; acc (H, W) float32, added to.
     """
     n, h, w = r.shape
     p = 4
@@ -788,7 +833,7 @@ def _indirect_cost(r, wt, rb, re, pts, inner_pos, center, radius, s0, priors, mi
                 sh = wt[k, y, x]
                 if sh <= 0.0:
                     continue
-                q = _weight_of(sh)
+                q = _weight_of(sh) * mt[k, y, x]
                 fall[k, y, x] = _falloff(pts[y, x], inner_pos[k], center, radius) / (s0 * sh)
                 f[0], f[1], f[2], f[3] = 1.0, 1.0 / sh - 1.0, fall[k, y, x], rb[k, y, x]
                 v = min(max(r[k, y, x], -clip), clip)
@@ -832,7 +877,7 @@ def _indirect_cost(r, wt, rb, re, pts, inner_pos, center, radius, s0, priors, mi
                     t = theta[y, x]
                     d = (r[k, y, x] - t[0] - t[1] * (1.0 / sh - 1.0) - t[2] * fall[k, y, x] - t[3] * rb[k, y, x]
                          - t[4] * re[k, y, x])
-                    acc[y, x] += _weight_of(sh) * min(d * d, cap)
+                    acc[y, x] += _weight_of(sh) * mt[k, y, x] * min(d * d, cap)
 
 
 @jit
