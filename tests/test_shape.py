@@ -231,7 +231,7 @@ def test_one_bounce_light_matches_the_form_factor_integral():
     luminance ramp.  The light it sends a point of the left face is the integral of L cos cos / r^2 over
     its visible part, here summed over 2.4 million samples of the exact plane.  The depth map's 4x4 pixel
     patches (their mean position, a normal from the blurred depth, the projected area) give it within
-    BOUNCE_FORM_FACTOR (measured 1.7-2.6 % at the four points).  A face does not light itself: with the
+    BOUNCE_FORM_FACTOR (measured 1.1-1.2 % low at the four points).  A face does not light itself: with the
     light on the left face only, its own points get none but from the few patches across the fold."""
     from vidcomp.shape import _bounce
     w, h, f, slope, apex = 160, 120, 200.0, 0.8, 1.2

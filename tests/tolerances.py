@@ -301,27 +301,27 @@ PROBE_ROUND_SOURCES = {"edge": 0.02, "dim": 0.05}
 # (the log ratio of prediction to image moves ~1 % per centimetre), so the barycentric
 # interpolation of the outer images over 9-degree facets (biased by ~0.1 % inside a facet) and
 # the 5x5 window over the sphere's curvature leave millimetres.  Measured, Lambert / Phong:
-# coverage 0.893 / 0.893, median 2.11 / 2.09 mm, 95th percentile 10.7 / 10.7 mm, in-range wall
-# pixels 95th percentile 6.7 mm; 9 pixels found outside the searched range.  Bounds ~40 % above.
+# coverage 0.893 / 0.893, median 2.07 / 2.12 mm, 95th percentile 10.5 / 10.8 mm, in-range wall
+# pixels 95th percentile 6.4 mm; no pixel found outside the searched range.  Bounds ~40 % above.
 DEPTH_ANALYTIC_COVERAGE = 0.8
 DEPTH_ANALYTIC_MEDIAN_MM = 3.5
 DEPTH_ANALYTIC_P95_MM = 15.0
 # The rendered sample (12-degree outer and 15-degree inner sampling, 48 spp, a gold anisotropic
 # sphere whose highlights the outer facets do not resolve, interreflections): measured coverage
-# 0.591 at the default confidence, median 4.71 mm, 95th percentile 11.8 mm.  Its near-light
+# 0.642 at the default confidence, median 4.94 mm, 95th percentile 16.0 mm.  Its near-light
 # truths relit with the recovered depth (filled) against the renderer's depth: see
-# DEPTH_SAMPLE_RELIT_RATIO.  Bounds with margin for a regenerated sample's noise (0.528 are found
+# DEPTH_SAMPLE_RELIT_RATIO.  Bounds with margin for a regenerated sample's noise (0.574 are found
 # without the corroborated pixels).
 DEPTH_SAMPLE_COVERAGE = 0.40
 DEPTH_SAMPLE_MEDIAN_MM = 6.5
 DEPTH_SAMPLE_P95_MM = 18.0
 # ... relit: near lights (R/3) by the depth method with the recovered depth, filled for relighting
-# (vidcomp.shape.relighting_depth), against the renderer's depth: measured 0.975, 1.041, 1.041 times
+# (vidcomp.shape.relighting_depth), against the renderer's depth: measured 0.969, 1.020, 1.044 times
 # the error (19.3-27.0 levels).  Bound 1.2.
 DEPTH_SAMPLE_RELIT_RATIO = 1.2
 # The light one bounce off the visible surfaces (vidcomp.shape._bounce) against the exact form-factor
 # integral over a V-groove's face: the depth map's 4x4 pixel patches, each one point with a mean normal
-# and its projected area, measured 1.7-2.6 % high at four points 0.16-0.29 m from the fold.  Bound 5 %.
+# and its projected area, measured 1.1-1.2 % low at four points 0.16-0.29 m from the fold.  Bound 5 %.
 BOUNCE_FORM_FACTOR = 0.05
 
 # Lights triangulated from two synthetic probes 0.3 m apart (tests/probe/test_triangulate.py), lights 0.45
