@@ -448,8 +448,9 @@ def _outer_stack(outer: Dataset, region, support, radius, bounce=None):
             stack[j, :, :, 4] = bounce[j]
     _denoised(lum, support, radius)
     stack[..., 0] = lum
-    scale = float(np.nanmax(lum)) if np.isfinite(lum).any() else 1.0
-    scale = scale if scale > 0 else 1.0
+    # the squares at most 200^2 = 40000: float16 keeps the dark pixels' squares out of its subnormal range
+    top = float(np.nanmax(lum)) if np.isfinite(lum).any() else 0.0
+    scale = top / 200.0 if top > 0 else 1.0
     stack[..., 2] = 1.0
     stack[..., 3] = (lum / scale) ** 2
     del lum
@@ -739,7 +740,7 @@ def _residuals(pred, logobs, share, logfloor, flags, around, bounced, inside, sp
     ray left the sampled region, was clamped or had no depth: not compared); around: the surroundings'
     luminance under this inner light; inside (H, W) bool: OUTER's mask.  ``rb`` is the predicted excess
     of light from the surroundings, ``(pred_1 - around) / pred_0``, on the object (0 elsewhere: a pixel
-    of the surroundings is part of their mean).  ``re`` is ``(pred_2 - bounced) / pred_0``, the
+    of the surroundings is part of their mean).  ``re`` is ``(pred_4 - bounced) / pred_0``, the
     predicted excess of the light one bounce off the visible surfaces (:func:`_bounce`; ``bounced``
     (H, W) that light under this inner light), where ``pred`` has the channel (else 0).  ``mt`` is the
     sample's weight for its facet's spread, ``1 / (1 + (c / spread)^2)``: c the corners' weighted standard
