@@ -164,8 +164,8 @@ def main(root):
               % (sph['name'], u0, v0, u, v, t, depth[v, u], mask[v, u]))
         check(abs(t - depth[v, u]) < 2e-4 and mask[v, u], 'hand-computed z-depth of a sphere pixel matches depth_true')
     else:
-        # no analytic sphere (scene M): the pixel of the first object's centre (a lathe: the
-        # point of its axis at half height), its ray marched in 0.1 mm steps through the
+        # no analytic sphere (scenes M to O): the pixel of the first object's centre (a lathe: the
+        # point of its axis at half height; otherwise its vertices' mean), its ray marched in 0.1 mm steps through the
         # analytic inside tests of all objects, the first entry refined by bisection
         o = objs[0]
         if o['kind'] == 'lathe':

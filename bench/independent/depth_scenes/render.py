@@ -432,6 +432,11 @@ def _prim_sdf(p, Q):
         dx = np.hypot(q[:, 0], q[:, 2]) - p['ra'] + p['rb']
         dy = np.abs(q[:, 1]) - p['hh'] + p['rb']
         return (np.minimum(np.maximum(dx, dy), 0) + np.hypot(np.maximum(dx, 0), np.maximum(dy, 0)) - p['rb'])
+    if p['type'] == 'torus':                     # ring: centre c, unit axis, centre-line radius R, tube radius r
+        q = Q - np.array(p['c']); ax = np.array(p['axis'], float)
+        h = q @ ax
+        rho = np.linalg.norm(q - h[:, None] * ax[None], axis=1)
+        return np.hypot(rho - p['R'], h) - p['r']
     raise ValueError(p['type'])
 
 
@@ -533,6 +538,171 @@ def open_box_parts(size, t):
         ((X / 2 - t / 2, Y / 2, 0.0), [t, Y - 2 * t, Z]),            # right wall
         ((0.0, Y / 2, -Z / 2 + t / 2), [X - 2 * t, Y - 2 * t, t]),   # back wall
     ]
+
+
+# ----------------------------------------------------------------------------- scenes N, O helpers
+def write_ply(path, V, N, F, weight):
+    """Binary PLY with one float per-vertex attribute, written as the property 'glaze_x'.  Mitsuba's
+    PLY loader reads it unchanged (floats are not sRGB-decoded) into the one-channel mesh
+    attribute 'vertex_glaze', which a 'mesh_attribute' texture interpolates."""
+    F = orient(V, N, F)
+    hdr = ('ply\nformat binary_little_endian 1.0\ncomment written by depth_scenes/render.py\n'
+           'element vertex %d\n' % len(V)
+           + ''.join('property float %s\n' % c for c in ('x', 'y', 'z', 'nx', 'ny', 'nz', 'glaze_x'))
+           + 'element face %d\nproperty list uchar int vertex_indices\nend_header\n' % len(F))
+    vert = np.hstack([V, N, np.asarray(weight, float).reshape(-1, 1)]).astype('<f4')
+    face = np.zeros(len(F), dtype=[('n', 'u1'), ('i', '<i4', (3,))])
+    face['n'] = 3
+    face['i'] = F
+    tmp = path + '.tmp'
+    with open(tmp, 'wb') as f:
+        f.write(hdr.encode('ascii'))
+        f.write(vert.tobytes())
+        f.write(face.tobytes())
+    os.replace(tmp, path)
+
+
+STONEWARE_PALE = [0.46, 0.38, 0.28]       # linear albedo of the pale glaze
+STONEWARE_IRON = [0.09, 0.06, 0.04]       # and of the iron speckles
+
+
+def stoneware_weight(P):
+    """Speckled stoneware glaze at the points P (n, 3, metres, the object's local frame), as the
+    weight w in [0, 1] of the pale glaze against the iron colour (albedo (1 - w) iron + w pale):
+    a soft mottle (wavelengths 3-10 cm) and a finer cloud (1-2 cm) around w = 0.82, dark iron
+    speckles (3-7 mm, about 8 % of the surface) towards w = 0.  Sums of random 3-D Fourier
+    modes: the pattern is seamless on any surface.  Mean linear albedo about 0.33 (red)."""
+    rng = np.random.default_rng(71)
+
+    def band(n, flo, fhi):
+        dirs = rng.standard_normal((n, 3)); dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+        f = dirs * rng.uniform(flo, fhi, (n, 1))
+        ph0 = rng.uniform(0, 2 * np.pi, n)
+        return np.cos(2 * np.pi * P @ f.T + ph0).sum(1) / math.sqrt(n / 2)
+
+    low = band(24, 10.0, 33.0)        # cycles per metre
+    mid = band(48, 50.0, 100.0)
+    high = band(200, 140.0, 330.0)
+    w = 0.82 + 0.09 * low + 0.04 * mid
+    speck = 1 / (1 + np.exp(-(high - 1.5) * 5))
+    return (w * (1 - 0.9 * speck)).clip(0.0, 1.0)
+
+
+def _sd2_rbox(q, p):
+    c, h = np.array(p['c']), np.array(p['h'])
+    d = np.abs(q - c) - h + p['rb']
+    return np.linalg.norm(np.maximum(d, 0), axis=1) + np.minimum(d.max(1), 0) - p['rb']
+
+
+def _sd2_trapezoid(q, p):
+    """Exact distance to the symmetric trapezoid of half-widths r1 (bottom, y = y1) and r2 (top,
+    y = y2) (Quilez's sdTrapezoid)."""
+    he = (p['y2'] - p['y1']) / 2
+    x = np.abs(q[:, 0]); y = q[:, 1] - (p['y1'] + p['y2']) / 2
+    r1, r2 = p['r1'], p['r2']
+    k1 = np.array([r2, he]); k2 = np.array([r2 - r1, 2 * he])
+    ca = np.stack([x - np.minimum(x, np.where(y < 0, r1, r2)), np.abs(y) - he], 1)
+    pp = np.stack([x, y], 1)
+    t = np.clip((k1[None] - pp) @ k2 / (k2 @ k2), 0, 1)
+    cb = pp - k1[None] + t[:, None] * k2[None]
+    s = np.where((cb[:, 0] < 0) & (ca[:, 1] < 0), -1.0, 1.0)
+    return s * np.sqrt(np.minimum((ca * ca).sum(1), (cb * cb).sum(1)))
+
+
+def profile_field(prims, rho, y):
+    """Signed distance (approximately: exact primitives, polynomial smooth union 'add' and smooth
+    subtraction 'cut' of blend width k) of a 2-D profile in the (rho, y) half plane, evaluated
+    at |rho|: revolved about the y axis it is a solid of revolution.  Negative inside."""
+    q = np.stack([np.abs(np.asarray(rho, float)), np.asarray(y, float)], 1)
+    d = None
+    for p in prims:
+        t = p['type']
+        if t == 'rbox':
+            di = _sd2_rbox(q, p)
+        elif t == 'circle':
+            di = np.linalg.norm(q - np.array(p['c']), axis=1) - p['r']
+        elif t == 'ellipse':
+            qq = q - np.array(p['c']); r = np.array(p['r'])
+            k0 = np.linalg.norm(qq / r, axis=1)
+            k1 = np.maximum(np.linalg.norm(qq / (r * r), axis=1), 1e-12)
+            di = k0 * (k0 - 1) / k1
+        elif t == 'trapezoid':
+            di = _sd2_trapezoid(q, p)
+        else:
+            raise ValueError(t)
+        if d is None:
+            d = di
+            continue
+        k = p['k']
+        if p['op'] == 'add':
+            hm = np.clip(0.5 + 0.5 * (d - di) / k, 0, 1)
+            d = d * (1 - hm) + di * hm - k * hm * (1 - hm)
+        else:                                    # 'cut'
+            hm = np.clip(0.5 - 0.5 * (d + di) / k, 0, 1)
+            d = d * (1 - hm) - di * hm + k * hm * (1 - hm)
+    return d
+
+
+def profile_revolve_mesh(prims, rho_max, y_lo, y_hi, step=1e-4, spacing=5e-4, n_seg=160):
+    """Mesh of the solid of revolution of a profile_field: the zero contour (marching squares on
+    a grid of ``step``, over rho in [-rho_max, rho_max]) from the bottom pole to the top pole,
+    resampled every ``spacing`` of arc length, each point pulled onto the zero set by Newton
+    steps, its normal the field's gradient; then revolve_profile."""
+    from skimage.measure import find_contours
+    xs = np.arange(-rho_max, rho_max + step / 2, step)
+    ys = np.arange(y_lo, y_hi + step / 2, step)
+    X, Y = np.meshgrid(xs, ys, indexing='ij')
+    vol = profile_field(prims, X.ravel(), Y.ravel()).reshape(X.shape)
+    assert vol[0].min() > 0 and vol[-1].min() > 0 and vol[:, 0].min() > 0 and vol[:, -1].min() > 0, \
+        'profile touches the grid boundary'
+    cs = find_contours(vol, 0.0)
+    assert len(cs) == 1, 'profile is not one closed curve (%d contours)' % len(cs)
+    c = cs[0] * step + np.array([xs[0], ys[0]])
+    # the half with rho > 0 (the contour is closed: its first point repeats as its last)
+    c = c[:-1] if np.allclose(c[0], c[-1]) else c
+    pos = c[:, 0] > 0
+    starts = np.nonzero(pos & ~np.roll(pos, 1))[0]
+    assert len(starts) == 1, 'profile leaves the axis %d times' % len(starts)
+    c, pos = np.roll(c, -starts[0], axis=0), np.roll(pos, -starts[0])
+    half = c[:np.argmin(pos)]
+    if half[0, 1] > half[-1, 1]:
+        half = half[::-1]
+    ends = []
+    for yy in (half[0, 1], half[-1, 1]):     # the two poles: the field's zero on the axis
+        lo, hi = yy - 5 * step, yy + 5 * step
+        f = lambda t: profile_field(prims, [0.0], [t])[0]
+        inside_lo = f(lo) < 0
+        for _ in range(60):
+            m = 0.5 * (lo + hi)
+            if (f(m) < 0) == inside_lo:
+                lo = m
+            else:
+                hi = m
+        ends.append(0.5 * (lo + hi))
+    P = np.vstack([[0.0, ends[0]], half, [0.0, ends[1]]])
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(P, axis=0), axis=1))])
+    n = max(int(round(s[-1] / spacing)), 8)
+    st = np.linspace(0, s[-1], n + 1)
+    P = np.stack([np.interp(st, s, P[:, 0]), np.interp(st, s, P[:, 1])], 1)
+    e = 1e-6
+
+    def grad(Q):
+        gx = (profile_field(prims, Q[:, 0] + e, Q[:, 1]) - profile_field(prims, Q[:, 0] - e, Q[:, 1])) / (2 * e)
+        gy = (profile_field(prims, Q[:, 0], Q[:, 1] + e) - profile_field(prims, Q[:, 0], Q[:, 1] - e)) / (2 * e)
+        return np.stack([gx, gy], 1)
+
+    inner = P[1:-1]
+    for _ in range(4):
+        g = grad(inner)
+        inner = inner - (profile_field(prims, inner[:, 0], inner[:, 1]) / (g * g).sum(1))[:, None] * g
+    P[1:-1] = inner
+    P[0, 0] = P[-1, 0] = 0.0
+    assert np.all(P[1:-1, 0] > 0), 'profile points on the wrong side of the axis'
+    g = grad(P)
+    Nn = g / np.linalg.norm(g, axis=1, keepdims=True)
+    Nn[0] = (0.0, -1.0); Nn[-1] = (0.0, 1.0)
+    V, N, _, F = revolve_profile(P[:, 0], P[:, 1], Nn[:, 0], Nn[:, 1], st / st[-1], n_seg=n_seg)
+    return V, N, F, P
 
 
 # ----------------------------------------------------------------------------- scenes
@@ -815,6 +985,66 @@ def build_scene_geometry(name):
                                  {'type': 'roughplastic', 'distribution': 'ggx', 'alpha': 0.22, 'int_ior': 1.5,
                                   'diffuse_reflectance': {'type': 'rgb', 'value': [0.28, 0.38, 0.27]}},
                                  n_prof=300))
+    elif name == 'N':
+        # one speckled-stoneware teapot, 0.29 m from the spout's tip to the back of the handle,
+        # 0.18 m tall: smooth union of a foot ring, a squat ellipsoidal body, a lid, a knob, a
+        # two-part spout (capsules) rising to the right and a ring handle on the left (a torus
+        # half buried in the body: a through-hole); implicit surface, marching cubes.  Turned
+        # -25 deg about the vertical (spout towards the camera, handle away).  Speckled
+        # stoneware glaze: a blend of two rough plastics (the same GGX alpha 0.4 coat over a
+        # pale and an iron-dark diffuse base) weighted per vertex by stoneware_weight (3-D
+        # procedural; mid albedo, about 0.33 red on average).  Nothing else on the table.
+        prims = [
+            dict(type='rcyl', c=[0.0, 0.007, 0.0], ra=0.056, hh=0.007, rb=0.003, k=0.0),
+            dict(type='ellipsoid', c=[0.0, 0.078, 0.0], r=[0.086, 0.068, 0.086], k=0.012),
+            dict(type='ellipsoid', c=[0.0, 0.142, 0.0], r=[0.048, 0.016, 0.048], k=0.006),
+            dict(type='ellipsoid', c=[0.0, 0.166, 0.0], r=[0.013, 0.012, 0.013], k=0.006),
+            dict(type='capsule', a=[0.055, 0.060, 0.0], b=[0.118, 0.112, 0.0], r=0.016, k=0.008),
+            dict(type='capsule', a=[0.118, 0.112, 0.0], b=[0.140, 0.146, 0.0], r=0.010, k=0.006),
+            dict(type='torus', c=[-0.090, 0.088, 0.0], axis=[0.0, 0.0, 1.0], R=0.042, r=0.010, k=0.008),
+        ]
+        V, N, F = implicit_mesh(prims, [-0.150, -0.003, -0.092], [0.160, 0.185, 0.092], 0.0008)
+        glaze = stoneware_weight(V)
+        coat = {'type': 'roughplastic', 'distribution': 'ggx', 'alpha': 0.4, 'int_ior': 1.5}
+        Rq = rot_y(-25.0)
+        qorg = np.array([0.0, LIFT - V[:, 1].min(), 0.0])
+        V, N = place(V, N, Rq, qorg)
+        f = os.path.join(ASSETS, 'N_teapot.ply')
+        write_ply(f, V, N, F, glaze)
+        objs.append(dict(name='teapot_stoneware', kind='implicit', prims=prims, origin=qorg.tolist(), R=Rq.tolist(),
+                         verts=V, mi={'type': 'ply', 'filename': f, 'face_normals': False,
+                                      'bsdf': {'type': 'blendbsdf',
+                                               'weight': {'type': 'mesh_attribute', 'name': 'vertex_glaze'},
+                                               'bsdf_0': dict(coat, diffuse_reflectance={'type': 'rgb', 'value': STONEWARE_IRON}),
+                                               'bsdf_1': dict(coat, diffuse_reflectance={'type': 'rgb', 'value': STONEWARE_PALE})}}))
+    elif name == 'O':
+        # one tungsten chess-piece-like turned finial, 0.298 m tall, 0.124 m across the plinth:
+        # solid of revolution of a 2-D profile (rounded plinth and step, a deep groove 22 mm deep
+        # under a bead, a tapering stem, two collars with a 19 mm deep groove between them, an
+        # ovoid head cut by a narrow ring slot 12 mm deep, a ball on top); rough conductor,
+        # Mitsuba's tungsten (W) spectral constants, GGX alpha 0.3.  Nothing else on the table.
+        prims = [
+            dict(type='rbox', c=[0.0, 0.011], h=[0.062, 0.011], rb=0.004),                     # plinth
+            dict(type='rbox', c=[0.0, 0.030], h=[0.052, 0.009], rb=0.004, op='add', k=0.002),  # step
+            dict(type='rbox', c=[0.0, 0.045], h=[0.030, 0.008], rb=0.0, op='add', k=0.002),    # groove neck
+            dict(type='circle', c=[0.043, 0.062], r=0.012, op='add', k=0.002),                 # bead
+            dict(type='trapezoid', y1=0.050, y2=0.196, r1=0.040, r2=0.019, op='add', k=0.006),  # stem
+            dict(type='rbox', c=[0.0, 0.199], h=[0.044, 0.0055], rb=0.0035, op='add', k=0.003),  # collar 1
+            dict(type='rbox', c=[0.0, 0.210], h=[0.017, 0.010], rb=0.0, op='add', k=0.002),    # collar neck
+            dict(type='rbox', c=[0.0, 0.2195], h=[0.036, 0.0045], rb=0.003, op='add', k=0.003),  # collar 2
+            dict(type='ellipse', c=[0.0, 0.249], r=[0.034, 0.029], op='add', k=0.004),         # head
+            dict(type='rbox', c=[0.036, 0.250], h=[0.014, 0.004], rb=0.0035, op='cut', k=0.0015),  # slot
+            dict(type='circle', c=[0.0, 0.288], r=0.010, op='add', k=0.004),                   # ball
+        ]
+        V, N, F, prof = profile_revolve_mesh(prims, 0.070, -0.004, 0.304)
+        obase = np.array([0.0, LIFT - prof[0, 1], 0.0])
+        V, N = place(V, N, np.eye(3), obase)
+        f = os.path.join(ASSETS, 'O_finial.obj')
+        write_obj(f, V, N, F)
+        objs.append(dict(name='finial_W', kind='revolve', prims=prims, base=obase.tolist(),
+                         verts=V, mi={'type': 'obj', 'filename': f, 'face_normals': False,
+                                      'bsdf': {'type': 'roughconductor', 'material': 'W',
+                                               'distribution': 'ggx', 'alpha': 0.3}}))
     else:
         raise SystemExit('unknown scene ' + name)
     # object centre: centre of the axis-aligned bounding box of all objects, rounded to 1 mm
@@ -878,6 +1108,9 @@ def sdf_object(o, P):
         return np.abs(np.hypot(rho - o['R_major'], h) - o['r_minor'])
     if o['kind'] == 'implicit':
         return np.abs(implicit_field(o['prims'], (P - np.array(o['origin'])) @ np.array(o['R'])))
+    if o['kind'] == 'revolve':
+        q = P - np.array(o['base'])
+        return np.abs(profile_field(o['prims'], np.hypot(q[:, 0], q[:, 2]), q[:, 1]))
     raise ValueError(o['kind'])
 
 
@@ -927,6 +1160,9 @@ def inside_object(o, P):
         return np.hypot(rho - o['R_major'], h) < o['r_minor']
     if o['kind'] == 'implicit':
         return implicit_field(o['prims'], (P - np.array(o['origin'])) @ np.array(o['R'])) < 0
+    if o['kind'] == 'revolve':
+        q = P - np.array(o['base'])
+        return profile_field(o['prims'], np.hypot(q[:, 0], q[:, 2]), q[:, 1]) < 0
     raise ValueError(o['kind'])
 
 
@@ -1017,7 +1253,7 @@ def world_from_cam(Pc, O, R_cw):
 # ----------------------------------------------------------------------------- main
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument('--scene', required=True, choices=['H', 'G', 'I', 'J', 'K', 'L', 'M'])
+    ap.add_argument('--scene', required=True, choices=['H', 'G', 'I', 'J', 'K', 'L', 'M', 'N', 'O'])
     ap.add_argument('--out', required=True)
     ap.add_argument('--spp', type=int, default=64)
     ap.add_argument('--variant', default='auto')
@@ -1034,8 +1270,10 @@ def main():
     mi.set_variant(variant)
     mi.set_log_level(mi.LogLevel.Warn)
 
-    # default dataset-light intensity per scene (chosen with --calibrate, see report)
-    I_DS = {'H': 0.3, 'G': 1.0, 'I': 1.5, 'J': 2.4, 'K': 1.0, 'L': 2.2, 'M': 2.5}[args.scene] if args.intensity is None else args.intensity
+    # default dataset-light intensity per scene (chosen with --calibrate, see report; L to O: the
+    # median over lights of the object pixels' 99.5th percentile at I = 1, times I, about 1.35)
+    I_DS = {'H': 0.3, 'G': 1.0, 'I': 1.5, 'J': 2.4, 'K': 1.0, 'L': 2.2, 'M': 2.5,
+            'N': 4.1, 'O': 1.0}[args.scene] if args.intensity is None else args.intensity
 
     objs, C = build_scene_geometry(args.scene)
     O, R_cw = camera_pose(C)
