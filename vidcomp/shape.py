@@ -152,7 +152,7 @@ class DepthResult:
     residual : (H, W) float32           RMS log mismatch at the chosen depth (NaN where nothing was measured)
     samples : (H, W) int16              samples compared at the chosen depth
     seconds : float                     time taken
-    evaluations : int                   depth maps evaluated (each: one relight per inner light)
+    evaluations : int                   depth maps evaluated, both searches (each: one relight per inner light)
     """
     depth: np.ndarray
     fit: np.ndarray
@@ -207,7 +207,8 @@ def recover_depth(outer: Dataset, inner: Dataset, *, z_range=None, min_confidenc
     min_confidence : float
         Pixels less sure than this are left empty.
     coarse, levels : int
-        The coarse search's depths and the refinement rounds.
+        The coarse search's depths and the refinement rounds (the first search, for the one-bounce term's
+        surface, runs ``min(levels, SURFACE_LEVELS)`` rounds).
     window : int, odd
         Side of the square of pixels whose mismatches are summed (on one surface: the same side of the
         outer dataset's mask, depths within ``DISCONTINUITY``); 1 judges each pixel alone.
