@@ -289,6 +289,31 @@ def test_a_facet_across_a_shadow_edge_weighs_less():
     assert np.isclose(got["shadow edge"][0], expect, rtol=1e-5) and np.isclose(got["shadow edge"][1], expect, rtol=1e-5)
 
 
+class _HalfImages(_Images):
+    """... and a float16 store's dtype and size, as a uint16 (float16 bits) dataset has."""
+
+    def __init__(self, K, images):
+        super().__init__(K, images)
+        self.images = np.zeros(1, np.uint16)
+        self.height, self.width = images[0].shape[:2]
+        self.clipped = None
+
+
+def test_facet_spread_channels_keep_dark_pixels_in_float16():
+    """The squared-luminance channel of a float16 stack: a pixel 1000 x darker than the brightest keeps its
+    square to float16's precision (scaled into its normal range, not its subnormal one), so its facets'
+    spread is measured as well as a bright pixel's."""
+    from vidcomp.shape import _outer_stack
+    lum = np.full((2, 4, 4), 1e-3, np.float32)
+    lum[:, 0, 0] = 1.0  # the brightest pixel sets the scale
+    images = [np.repeat(v[..., None], 3, axis=2) for v in lum]
+    stack, scale = _outer_stack(_HalfImages(np.eye(3), images), None, None, 0)
+    assert stack.dtype == np.uint16  # float16 bits
+    half = stack.view(np.float16).astype(np.float64)
+    np.testing.assert_allclose(half[..., 3] * scale ** 2, lum.astype(np.float64) ** 2, rtol=2e-3)
+    np.testing.assert_array_equal(half[..., 2], 1.0)
+
+
 def test_depth_says_why_pixels_are_empty(tmp_path, caplog):
     """The log counts the empty pixels by reason: too few samples, a best fit at a range end, a low
     confidence; the counts add up to the empty pixels.  A range that stops in front of the sphere
