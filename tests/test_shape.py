@@ -62,6 +62,18 @@ def test_analytic_sphere_before_a_wall(brdf):
     assert np.all(res.samples[found] >= 8)
 
 
+def test_the_coarse_search_alone_gives_a_depth():
+    """levels=0: no refinement round, the coarse best and a parabola through its neighbours (both searches:
+    2 x 48 evaluations).  The analytic sphere at 80x60 is found as with the refinement (measured 0.905 of
+    it, median 2.1 mm at 14.6 mm coarse steps)."""
+    scene, outer, inner, truth, on = _pair("lambert", width=80, height=60)
+    res = recover_depth(outer, inner, levels=0)
+    assert res.evaluations == 2 * 48
+    found = np.isfinite(res.depth)
+    assert found[on].mean() >= DEPTH_ANALYTIC_COVERAGE
+    assert np.median(np.abs(res.depth - truth)[on & found]) * 1000 <= DEPTH_ANALYTIC_MEDIAN_MM
+
+
 def test_clipped_samples_are_never_compared():
     """A block whose inner samples are all clipped has nothing to compare: it is left empty, the rest found."""
     _, outer, inner, truth, on = _pair("lambert", width=96, height=72)

@@ -349,10 +349,13 @@ def _search(outer, inner, z_range, coarse, levels, window, tick, bounce):
         if level < levels - 1:
             spacing /= 4
     # a parabola through the finest round's best and its neighbours: a sub-step correction (at most half)
-    step = spacing * (grid[1] - grid[0])
-    inner_pick = np.clip(pick, 1, REFINE - 1)
-    em = np.take_along_axis(errs, (inner_pick - 1)[None], 0)[0]
-    ep = np.take_along_axis(errs, (inner_pick + 1)[None], 0)[0]
+    if levels > 0:
+        step, last = spacing * (grid[1] - grid[0]), REFINE
+    else:  # the coarse search alone
+        step, last, pick, errs = span / coarse, coarse - 1, best, coarse_mean
+    inner_pick = np.clip(pick, 1, max(last - 1, 1))
+    em = np.take_along_axis(errs, np.minimum(inner_pick - 1, last)[None], 0)[0]
+    ep = np.take_along_axis(errs, np.minimum(inner_pick + 1, last)[None], 0)[0]
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
         curv = em + ep - 2 * e_best
         shift = np.where(np.isfinite(curv) & (curv > 0) & (pick == inner_pick), 0.5 * (em - ep) / curv, 0.0)
