@@ -122,7 +122,7 @@ BOUNCE_PRIOR = 0.001   # ... with fewer, the light one bounce off the visible su
 BOUNCE_PATCHES = 1200  # ... those surfaces taken as about this many patches (square blocks of pixels),
 BOUNCE_NEAR = 0.01     # ... less those nearer P than this (metres: P's own surface),
 SURFACE_LEVELS = 1     # ... on the surface of a first search with this many refinement rounds
-SPREAD = 0.2           # a sample whose outer facet's corners spread by c (their std / mean) weighs 1 / (1 + (c / this)^2)
+SPREAD = 0.2           # a sample whose outer facet's corners spread by c (std / mean) weighs 1 / (1 + (c / this)^2)
 GAIN_CLIP = 0.3        # ... all estimated from log mismatches clipped to this
 PEAK_RANK = 4          # a pixel's reference level is its this-th brightest sample (a glossy highlight is a few)
 MIN_SAMPLES = 8        # fewer comparable samples than this: the pixel is left empty
@@ -232,10 +232,63 @@ def recover_depth(outer: Dataset, inner: Dataset, *, z_range=None, min_confidenc
 
     # a first search, with the gain alone where a pixel has few samples; then, from its surface, the light
     # the visible surfaces send to each pixel (_bounce), and the search again with it
-    first = _search(outer, inner, z_range, coarse, first_levels, window, tick, None)
+    prep = _prepare(outer, inner, window)
+    first = _search(outer, inner, prep, prep.stack, None, z_range, coarse, first_levels, window, tick)
     surface = fill_depth(first.fit, np.ones(first.fit.shape, np.bool_))
-    found = _search(outer, inner, z_range, coarse, levels, window, tick, list(_bounce(surface, outer, inner)))
+    outer_bounce, inner_bounce = _bounce(surface, outer, inner)
+    stack = _with_bounce(prep, outer, outer_bounce)
+    del outer_bounce
+    prep.stack = None  # the search keeps the stack with the one-bounce channel only
+    found = _search(outer, inner, prep, stack, inner_bounce, z_range, coarse, levels, window, tick)
     return _decide(found, min_confidence, time.perf_counter() - t0, done[0])
+
+
+@dataclass
+class _Prepared:
+    """What both searches compare, made once (:func:`_prepare`)."""
+    labels: np.ndarray    # (H, W) int8: the side of OUTER's mask
+    region: object        # (H, W) bool, the surroundings (outside the mask), or None
+    around: np.ndarray    # (N_i,) the surroundings' mean luminance under each inner light
+    support: np.ndarray   # (H, W, window^2) the window's weights (_support)
+    near: np.ndarray      # (H, W, (2 DENOISE_RADIUS + 1)^2) the averaging's weights
+    logobs: np.ndarray    # (N_i, H, W) the inner samples (_observations)
+    share: np.ndarray
+    logfloor: np.ndarray
+    stack: object         # the outer stack without the one-bounce channel (_outer_stack), or None once used
+    scale: float          # ... and its channel 3's scale
+
+
+def _prepare(outer, inner, window) -> _Prepared:
+    """The inner samples, the windows' and the averaging's weights, and the outer stack, for both searches."""
+    h, w = outer.height, outer.width
+    lum = _luminances(inner)
+    labels = (outer.mask.astype(np.int8) if outer.mask is not None else np.zeros((h, w), np.int8))
+    inside = labels > 0
+    region = ~inside if outer.mask is not None and not inside.all() else None  # the surroundings
+    around = np.array([_mean_in(li, region) for li in lum])  # their light under each inner light
+    support = np.empty((h, w, window * window), np.float32)
+    near = np.empty((h, w, (2 * DENOISE_RADIUS + 1) ** 2), np.float32)  # the averaging's weights
+    known = np.nan_to_num(lum, nan=0.0)
+    _support(known, labels, window // 2, SUPPORT_TAU, support)
+    _support(known, labels, DENOISE_RADIUS, SUPPORT_TAU, near)
+    del known
+    _denoised(lum, near, DENOISE_RADIUS)
+    logobs, share, logfloor = _observations(lum)
+    del lum
+    stack, scale = _outer_stack(outer, region, near, DENOISE_RADIUS)
+    return _Prepared(labels, region, around, support, near, logobs, share, logfloor, stack, scale)
+
+
+def _with_bounce(prep: _Prepared, outer: Dataset, bounce) -> np.ndarray:
+    """The prepared outer stack with ``bounce`` (N, H, W) as its channel 4, stored as the stack is; made again
+    from the dataset where the stack is float16 and the bounce does not fit it (:func:`_outer_stack`)."""
+    base = prep.stack
+    if base.dtype == np.uint16 and not _fits_half(bounce[..., None]):
+        return _outer_stack(outer, prep.region, prep.near, DENOISE_RADIUS, bounce)[0]
+    stack = np.empty(base.shape[:3] + (5,), base.dtype)
+    stack[..., :4] = base
+    stack[..., 4] = bounce.astype(np.float16).view(np.uint16) if base.dtype == np.uint16 else bounce
+    return stack
 
 
 @dataclass
@@ -250,34 +303,23 @@ class _Search:
     fit: np.ndarray         # zf where fitted (measured, not at a range end, enough samples), else NaN
 
 
-def _search(outer, inner, z_range, coarse, levels, window, tick, bounce):
-    """The coarse-to-fine search (:func:`recover_depth`); ``bounce`` is a list of :func:`_bounce`'s two
-    stacks (the outer one is taken from it into the relit stack, and released), or None (the gain alone where
-    a pixel has too few samples for the light from other surfaces)."""
+def _search(outer, inner, prep: _Prepared, stack, bounced, z_range, coarse, levels, window, tick):
+    """The coarse-to-fine search (:func:`recover_depth`) of the outer ``stack`` (:func:`_outer_stack`, with
+    the one-bounce channel or without) against the prepared inner samples; ``bounced`` (N_i, H, W) is the
+    one-bounce light under each inner light (:func:`_bounce`), or None (then the gain alone where a pixel has
+    too few samples for the light from other surfaces)."""
     h, w = outer.height, outer.width
     geo = outer.triangulation.geometry
-    channels = 4 if bounce is None else 5
-    lights = [light_set(outer.triangulation, [PointLight(p, np.ones(1))], channels) for p in inner.positions]
-    lum = _luminances(inner)
-    bounced = bounce[1] if bounce is not None else np.zeros((len(lum), 1, 1), np.float32)  # inner
+    lights = [light_set(outer.triangulation, [PointLight(p, np.ones(1))], stack.shape[-1]) for p in inner.positions]
+    if bounced is None:
+        bounced = np.zeros((len(lights), 1, 1), np.float32)
+    labels, around, support, logobs, share, logfloor, scale = (prep.labels, prep.around, prep.support, prep.logobs,
+                                                               prep.share, prep.logfloor, prep.scale)
+    inside = labels > 0
 
     z0, z1 = _search_range(outer.K, inner.center, inner.radius, h, w, z_range)
     span = z1 - z0
     radius = window // 2
-    labels = (outer.mask.astype(np.int8) if outer.mask is not None else np.zeros((h, w), np.int8))
-    inside = labels > 0
-    region = ~inside if outer.mask is not None and not inside.all() else None  # the surroundings
-    around = np.array([_mean_in(li, region) for li in lum])  # their light under each inner light
-    support = np.empty((h, w, window * window), np.float32)
-    near = np.empty((h, w, (2 * DENOISE_RADIUS + 1) ** 2), np.float32)  # the averaging's weights
-    known = np.nan_to_num(lum, nan=0.0)
-    _support(known, labels, radius, SUPPORT_TAU, support)
-    _support(known, labels, DENOISE_RADIUS, SUPPORT_TAU, near)
-    del known
-    _denoised(lum, near, DENOISE_RADIUS)
-    logobs, share, logfloor = _observations(lum)
-    del lum
-    stack, scale = _outer_stack(outer, region, near, DENOISE_RADIUS, None if bounce is None else bounce.pop(0))
 
     inner_pos = np.ascontiguousarray(inner.positions, np.float64)
     outer_c = np.ascontiguousarray(outer.center, np.float64)
@@ -750,7 +792,6 @@ def _residuals(pred, logobs, share, logfloor, flags, around, bounced, inside, sp
     sample's weight for its facet's spread, ``1 / (1 + (c / spread)^2)``: c the corners' weighted standard
     deviation over their mean, from the ones (2) and squared luminance (3, over ``scale^2``) channels.
     """
-
     h, w, _ = pred.shape
     for y in range(h):
         for x in range(w):
@@ -778,10 +819,11 @@ def _residuals(pred, logobs, share, logfloor, flags, around, bounced, inside, sp
             r[y, x] = lp - logobs[y, x]
             wt[y, x] = q
             mt[y, x] = m
+            den = max(s, math.exp(fl))
             if inside[y, x]:
-                rb[y, x] = (pred[y, x, 1] - around) / max(s, math.exp(fl))
+                rb[y, x] = (pred[y, x, 1] - around) / den
             if pred.shape[2] > 4:
-                re[y, x] = (pred[y, x, 4] - bounced[y, x]) / max(s, math.exp(fl))
+                re[y, x] = (pred[y, x, 4] - bounced[y, x]) / den
             wsum[y, x] += _weight_of(q) * m
             cnt[y, x] += 1
 
@@ -806,9 +848,8 @@ def _indirect_cost(r, wt, rb, re, mt, pts, inner_pos, center, radius, s0, priors
     alike, less the inner's), relative to the sample, theta3 the share of it that reaches P.  The thetas
     come from weighted least squares on the mismatches clipped to ``clip``, each shrunk towards 0 by
     ``priors[i]`` x the samples' weight (:func:`_weight_of` of the share, x the spread weight ``mt``), which
-    is also its cost; each
-    sample then costs ``min((r_k - x_k . theta)^2, cap)`` x its weight.  s_k takes L_s on the outer light
-    sphere (``center``, ``radius``); ``s0`` is its value at the centre.
+    is also its cost; each sample then costs ``min((r_k - x_k . theta)^2, cap)`` x its weight.  s_k takes
+    L_s on the outer light sphere (``center``, ``radius``); ``s0`` is its value at the centre.
 
     Below ``min_samples`` samples the terms could explain away a wrong depth.  There the gain is fitted with
     ``re_k`` (:func:`_residuals`), the excess the prediction makes of the light one bounce off the visible
@@ -817,7 +858,8 @@ def _indirect_cost(r, wt, rb, re, mt, pts, inner_pos, center, radius, s0, priors
     ``re`` is 0).
 
     r, wt, rb, re, mt (N, H, W) float32: log mismatches, shares (0: not compared), surroundings and one-bounce
-    terms, spread weights; pts (H, W, 3) float32; inner_pos (N, 3) float64; priors (5,) float64; acc (H, W) float32, added to.
+    terms, spread weights; pts (H, W, 3) float32; inner_pos (N, 3) float64; priors (5,) float64; acc (H, W)
+    float32, added to.
     """
     n, h, w = r.shape
     p = 4
